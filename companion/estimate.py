@@ -1,0 +1,35 @@
+"""The companion's state estimate: what estimators produce and control laws consume.
+
+Frames in the names: ``q_wb`` rotates body FRD into world NED (scalar first); ``omega_b`` body
+rates, rad/s; ``p_w``/``v_w`` position and velocity NED, m and m/s. Fields an estimator does not
+provide are None (an attitude-only filter has no position).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["Estimate", "EstimatorHealth"]
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorHealth:
+    converged: bool = False
+    rejected: int = 0  # samples refused: NaN, out of range, or gated out
+    innovation_ratio: float = 0.0  # largest normalised innovation of the last update (χ² / gate)
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    t: float  # plant time of the newest sample used, s
+    q_wb: Quat
+    omega_b: Vec3
+    gyro_bias_b: Vec3 = (0.0, 0.0, 0.0)
+    p_w: Vec3 | None = None
+    v_w: Vec3 | None = None
+    altitude: float | None = None  # m above the start point (= −p_w.z when p_w is known)
+    climb_rate: float | None = None  # m/s, up positive
+    health: EstimatorHealth = field(default_factory=EstimatorHealth)

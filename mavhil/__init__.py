@@ -1,0 +1,13 @@
+"""mavhil: a MAVLink hardware-in-the-loop stack for multirotors — the shared core.
+
+The core modules (geometry, airframe, errors, link) import no other project package; sitl,
+companion and gcs import only the core; ``mavhil.flights`` and ``mavhil.cli`` sit on top.
+"""
+
+import os
+
+# pymavlink picks its dialect and wire version at import time: MAVLink 2 everywhere.
+os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK_DIALECT", "common")
+
+__version__ = "0.1.0"

@@ -83,10 +83,8 @@ class MotorSpec:
         if s <= 0.0:
             return 0.0
         k = self.thrust_curve
-        if k < 1e-9:
-            u = s * s
-        else:
-            u = (-(1.0 - k) + math.sqrt((1.0 - k) ** 2 + 4.0 * k * s * s)) / (2.0 * k)
+        # root of k u² + (1 − k) u − s² = 0, rationalised so it stays exact as k → 0 (u = s²)
+        u = 2.0 * s * s / ((1.0 - k) + math.sqrt((1.0 - k) ** 2 + 4.0 * k * s * s))
         return 1.0 if u > 1.0 else u
 
 
@@ -183,8 +181,12 @@ class Airframe:
         return math.sqrt(self.hover_thrust() / self.k_T)
 
     def max_thrust(self) -> float:
-        """Total thrust (N) at full speed and nominal voltage."""
-        return self.n_rotors * self.k_T * self.motor.omega_max**2
+        """Total thrust (N) at full speed and nominal voltage.
+
+        Full speed is ``a · f_mot(1, V_nom) = gain · omega_max`` (the steady gain of the lag in
+        the motor model), so ``T_max = n k_T (gain · omega_max)²``.
+        """
+        return self.n_rotors * self.k_T * (self.motor.gain * self.motor.omega_max) ** 2
 
 
 # ---------------------------------------------------------------- loading
@@ -265,6 +267,13 @@ class _Reader:
         unknown = sorted(set(self.table) - self.used)
         if unknown:
             raise self.error(unknown[0], "unknown key")
+
+
+def _whole(r: _Reader, key: str) -> int:
+    value = r.number(key, positive=True)
+    if value != int(value):
+        raise r.error(key, f"must be a whole number, got {value!r}")
+    return int(value)
 
 
 def _table(source: str, data: dict[str, Any], key: str, required: bool = True) -> dict[str, Any]:
@@ -358,7 +367,7 @@ def parse_airframe(data: dict[str, Any], source: str = "<airframe>") -> Airframe
 
     b = _Reader(source, _table(source, data, "battery"), "battery.")
     battery = BatterySpec(
-        cells=int(b.number("cells", positive=True)),
+        cells=_whole(b, "cells"),
         capacity_mah=b.number("capacity_mah", positive=True),
         r_internal=b.number("r_internal", nonneg=True),
         cell_full_v=b.number("cell_full_v", 4.2, positive=True),
@@ -422,6 +431,6 @@ def load_airframe(name_or_path: str | Path) -> Airframe:
         source, raw = str(path), path.read_bytes()
     try:
         data = tomllib.loads(raw.decode())
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(source, "toml", str(exc)) from None
     return parse_airframe(data, source)

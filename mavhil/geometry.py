@@ -134,13 +134,22 @@ def matrix_to_quat(m: Sequence[Sequence[float]]) -> Quat:
 
 
 def quat_to_euler(q: Sequence[float]) -> Vec3:
-    """ZYX Euler angles ``(roll, pitch, yaw)`` in radians; pitch is clamped at ±π/2."""
+    """ZYX Euler angles ``(roll, pitch, yaw)`` in radians; roll, yaw in [−π, π], |pitch| ≤ π/2.
+
+    Half-angle form (Bernardes & Viollet, "Quaternion to Euler angles conversion", PLoS ONE
+    2022, as scipy uses): with ``a = w − y, b = x + z, c = w + y, d = z − x``,
+    ``pitch = 2 atan2(|(c, d)|, |(a, b)|) − π/2``, ``σ = atan2(b, a)``, ``δ = atan2(d, c)``,
+    ``roll = σ − δ``, ``yaw = σ + δ``. It is accurate to rounding everywhere, also next to
+    gimbal lock; at pitch = ±π/2 exactly only roll ∓ yaw is defined and the split returned is
+    one that reproduces the rotation.
+    """
     w, x, y, z = q
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    sp = 2.0 * (w * y - z * x)
-    pitch = math.asin(max(-1.0, min(1.0, sp)))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return (roll, pitch, yaw)
+    a, b, c, d = w - y, x + z, w + y, z - x
+    pitch = 2.0 * math.atan2(math.hypot(c, d), math.hypot(a, b)) - 0.5 * math.pi
+    half_sum, half_diff = math.atan2(b, a), math.atan2(d, c)
+    tau = 2.0 * math.pi
+    return (math.remainder(half_sum - half_diff, tau), pitch,
+            math.remainder(half_sum + half_diff, tau))
 
 
 def euler_to_quat(roll: float, pitch: float, yaw: float) -> Quat:

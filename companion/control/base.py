@@ -1,0 +1,111 @@
+"""What control laws consume and produce: setpoints in, virtual controls (a body wrench) out.
+
+Frames (../shared/DESIGN.md): body FRD, world NED, ``q_wb``/``q_d`` rotate body vectors into the
+world, scalar first. SI units: N, N·m, rad, rad/s, m, m/s, m/s².
+
+A quadrotor's virtual controls are ``[T, Mx, My, Mz]``: total thrust T (N) acting along body
+−z (so the body force is ``(0, 0, −T)``) and the body moments. A fully actuated airframe (the
+tilting tri-rotor) also takes the body forces ``fx``, ``fy``; then ``Fz = −thrust`` still.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mavhil.geometry import IDENTITY
+
+__all__ = [
+    "Wrench",
+    "AttitudeSetpoint",
+    "AltitudeSetpoint",
+    "PositionSetpoint",
+    "PoseSetpoint",
+    "clamp",
+    "wrap_pi",
+]
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Wrench:
+    """Virtual controls in body FRD: thrust T along −z (N), moments (N·m), optional fx, fy (N)."""
+
+    thrust: float = 0.0
+    mx: float = 0.0
+    my: float = 0.0
+    mz: float = 0.0
+    fx: float = 0.0
+    fy: float = 0.0
+
+    def virtual(self) -> tuple[float, float, float, float]:
+        """``(T, Mx, My, Mz)``, the rows of ``Airframe.allocation_matrix()``."""
+        return (self.thrust, self.mx, self.my, self.mz)
+
+    def force_moment(self) -> tuple[float, float, float, float, float, float]:
+        """``(Fx, Fy, Fz, Mx, My, Mz)`` with ``Fz = −T``, the rows of ``Airframe.wrench_matrix()``."""
+        return (self.fx, self.fy, -self.thrust, self.mx, self.my, self.mz)
+
+    @staticmethod
+    def from_force_moment(w) -> "Wrench":
+        """Inverse of :meth:`force_moment` (any 6-sequence)."""
+        return Wrench(-float(w[2]), float(w[3]), float(w[4]), float(w[5]), float(w[0]), float(w[1]))
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeSetpoint:
+    """Attitude target ``q_d`` (body→world), thrust T (N, along −z body) passed through to the
+    wrench, and an optional body-rate feed-forward ``omega_ff_b`` (rad/s)."""
+
+    q_d: Quat = IDENTITY
+    thrust: float = 0.0
+    omega_ff_b: Vec3 = ZERO3
+
+
+@dataclass(frozen=True, slots=True)
+class AltitudeSetpoint:
+    """Height above the start point (m, up positive) and climb-rate feed-forward (m/s, up).
+
+    ``altitude=None`` is climb-rate mode: the controller integrates ``climb_rate`` (within its
+    limits) into its own target, starting from the height where the mode began.
+    """
+
+    altitude: float | None = None
+    climb_rate: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class PositionSetpoint:
+    """Position ``p_w`` (m, NED), velocity ``v_w`` (m/s, NED, a feed-forward in position mode, the
+    target in velocity mode ``p_w=None``), acceleration feed-forward ``a_w`` (m/s²) and yaw (rad)."""
+
+    p_w: Vec3 | None = None
+    v_w: Vec3 = ZERO3
+    a_w: Vec3 = ZERO3
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class PoseSetpoint:
+    """Full pose for a fully actuated airframe: position/velocity/acceleration (NED) and an
+    independent attitude ``q_d`` with ZYX Euler-rate and Euler-acceleration feed-forward
+    (``(φ̇, θ̇, ψ̇)``, ``(φ̈, θ̈, ψ̈)``, rad/s and rad/s²)."""
+
+    p_w: Vec3 = ZERO3
+    v_w: Vec3 = ZERO3
+    a_w: Vec3 = ZERO3
+    q_d: Quat = IDENTITY
+    euler_rate_d: Vec3 = ZERO3
+    euler_acc_d: Vec3 = ZERO3
+
+
+def clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+def wrap_pi(a: float) -> float:
+    """Angle wrapped into [−π, π)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi

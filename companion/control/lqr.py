@@ -1,0 +1,93 @@
+"""LQR attitude control on the hover linearisation, for comparison with the other laws.
+
+Near hover the rotational dynamics (rotorcraft-control-lecture.txt, "Simplified model for
+attitude control"; matlab-quadcopter-pid.txt, "Linearization") decouple into three double
+integrators. With the state ``x = [−e, ω]``, ``e`` the body-axis rotation vector from the
+current attitude to the target (``quat_log(q* ⊗ q_d)``, rad) and ``ω`` the body rate:
+
+    ẋ = A x + B M,   A = [[0, I₃], [0, 0]],   B = [[0], [J⁻¹]]
+
+The gain minimises ``∫ (xᵀ Q x + Mᵀ R M) dt`` with ``Q = diag(q_angle, q_rate)``,
+``R = diag(r)``: ``K = R⁻¹ Bᵀ P`` where P solves the continuous algebraic Riccati equation
+``Aᵀ P + P A − P B R⁻¹ Bᵀ P + Q = 0`` (``scipy.linalg.solve_continuous_are``), computed once in
+``__init__``. The law is then ``M = −K x = K_e e − K_ω ω`` (N·m, body FRD); thrust is passed
+through. For a double integrator ``ẍ = u/I`` with weights q₁, q₂, r the gains have the closed
+form ``k₁ = √(q₁/r)``, ``k₂ = √(q₂/r + 2 I k₁)`` (tested against :func:`lqr_gain`).
+Units: q_angle 1/rad², q_rate s²/rad², r 1/(N·m)².
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from companion.control.base import AttitudeSetpoint, Wrench
+from companion.estimate import Estimate
+
+__all__ = ["LqrGains", "LqrController", "lqr_gain", "hover_attitude_model"]
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class LqrGains:
+    inertia: Vec3 = (0.0232, 0.0232, 0.0468)  # kg·m²
+    q_angle: Vec3 = (1.0, 1.0, 0.5)  # 1/rad²
+    q_rate: Vec3 = (0.04, 0.04, 0.1)  # s²/rad²
+    r: Vec3 = (3.0, 3.0, 2.0)  # 1/(N·m)²
+
+
+def lqr_gain(a, b, q, r) -> np.ndarray:
+    """``K = R⁻¹ Bᵀ P`` with P the stabilising solution of the continuous-time ARE."""
+    a, b = np.atleast_2d(np.asarray(a, float)), np.atleast_2d(np.asarray(b, float))
+    q, r = np.atleast_2d(np.asarray(q, float)), np.atleast_2d(np.asarray(r, float))
+    p = scipy.linalg.solve_continuous_are(a, b, q, r)
+    return np.linalg.solve(r, b.T @ p)
+
+
+def hover_attitude_model(inertia: Vec3) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` of the hover linearisation, state ``[−e, ω]`` (6), input M (3)."""
+    a = np.zeros((6, 6))
+    a[:3, 3:] = np.eye(3)
+    b = np.zeros((6, 3))
+    b[3:, :] = np.diag([1.0 / i for i in inertia])
+    return a, b
+
+
+class LqrController:
+    """LQR on the hover linearisation; ``update(estimate, setpoint, dt) -> Wrench``."""
+
+    def __init__(self, gains: LqrGains):
+        self.gains = gains
+        a, b = hover_attitude_model(gains.inertia)
+        q = np.diag(list(gains.q_angle) + list(gains.q_rate))
+        r = np.diag(list(gains.r))
+        self.K = lqr_gain(a, b, q, r)  # 3 × 6
+        k = self.K
+        # decoupled by construction; keep the full matrix as plain floats anyway
+        self._k = tuple(tuple(float(v) for v in row) for row in k)
+
+    def reset(self) -> None:
+        pass  # stateless
+
+    def update(self, estimate: Estimate, setpoint: AttitudeSetpoint, dt: float) -> Wrench:
+        w, x, y, z = estimate.q_wb
+        dw, dx, dy, dz = setpoint.q_d
+        e0 = w * dw + x * dx + y * dy + z * dz
+        e1 = w * dx - x * dw - y * dz + z * dy
+        e2 = w * dy + x * dz - y * dw - z * dx
+        e3 = w * dz - x * dy + y * dx - z * dw
+        if e0 < 0.0:
+            e0, e1, e2, e3 = -e0, -e1, -e2, -e3
+        s = math.sqrt(e1 * e1 + e2 * e2 + e3 * e3)
+        f = 2.0 * math.atan2(s, e0) / s if s > 1e-12 else 2.0
+        ff = setpoint.omega_ff_b
+        om = estimate.omega_b
+        # x = [−e, ω − ω_ff]
+        xs = (-f * e1, -f * e2, -f * e3, om[0] - ff[0], om[1] - ff[1], om[2] - ff[2])
+        k = self._k
+        m = [-sum(k[i][j] * xs[j] for j in range(6)) for i in range(3)]
+        return Wrench(setpoint.thrust, m[0], m[1], m[2])

@@ -1,0 +1,111 @@
+"""Pilot tilt: the testbed's tilt remote turned into an attitude (or velocity) target.
+
+The off-board testbed (quaternion-offboard-controller.txt, §VI.E, eq. 45–46): the pilot tilts
+the remote by α in a direction γ, measured in NED by the remote's own compass, and
+
+    q_d = [cos(θ/2), sin(θ/2) r_de],   r_de = [sin γ, −cos γ, 0],   θ = arcsin(K_s α)
+
+with r_de a *world* (NED) axis. Sign resolved against our conventions (q_wb body FRD → world
+NED): rotating body z = (0, 0, 1) by θ about r_de gives ``(−cos γ sin θ, −sin γ sin θ, cos θ)``,
+so the thrust (body −z) points along ``(cos γ sin θ, sin γ sin θ, −cos θ)``: the vehicle
+accelerates horizontally toward ``(cos γ, sin γ)`` in (north, east). **γ is therefore the
+bearing of the tilt, measured from north toward east** (γ = 0 north, γ = π/2 east), whatever
+the vehicle's heading. The commanded yaw ψ_d is applied first, about world down:
+``q_d = q_tilt ⊗ q_z(ψ_d)``, so the tilt stays in world axes.
+
+The remote reports its tilt in the pilot's frame (MANUAL_CONTROL x forward, y right of the
+pilot); :func:`stick_to_tilt` turns that into (α, γ) given the pilot's heading ψ_p:
+``α = |(x, y)| α_max``, ``γ = ψ_p + atan2(y, x)``.
+
+In velocity mode the same tilt is a velocity: ``v_d = v_max (K_s α / sin θ_max)(cos γ, sin γ)``,
+i.e. full tilt of the remote is ``v_max`` (m/s) toward γ.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.control.base import AttitudeSetpoint, PositionSetpoint
+from companion.estimate import Estimate
+
+__all__ = ["PilotGains", "PilotInput", "PilotTilt", "pilot_attitude", "stick_to_tilt"]
+
+Quat = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class PilotGains:
+    k_s: float = 1.0  # K_s, sensitivity: θ = arcsin(K_s α)
+    tilt_max: float = 0.6  # rad, ceiling on θ
+    alpha_max: float = 0.7  # rad, remote tilt at full stick (stick_to_tilt)
+    thrust_max: float = 23.7  # N at full throttle
+    yaw_rate_max: float = 2.0  # rad/s at full yaw stick
+    v_max_xy: float = 3.0  # m/s at full tilt (velocity mode)
+    v_max_z: float = 1.5  # m/s at full climb stick (velocity mode)
+
+
+@dataclass(frozen=True, slots=True)
+class PilotInput:
+    alpha: float = 0.0  # rad, tilt amount of the remote, ≥ 0
+    gamma: float = 0.0  # rad, bearing of the tilt from north toward east
+    throttle: float = 0.0  # 0..1 thrust (attitude mode) or −1..1 climb (velocity/alt modes)
+    yaw_rate: float = 0.0  # −1..1 of yaw_rate_max, positive clockwise seen from above
+
+
+def pilot_attitude(alpha: float, gamma: float, yaw: float, k_s: float = 1.0,
+                   tilt_max: float = math.pi / 2) -> Quat:
+    """``q_d = [cos(θ/2), sin(θ/2) r] ⊗ q_z(ψ_d)``, ``r = [sin γ, −cos γ, 0]``, θ = arcsin(K_s α)."""
+    s = k_s * alpha
+    s = 1.0 if s > 1.0 else 0.0 if s < 0.0 else s
+    th = min(math.asin(s), tilt_max)
+    ch, sh = math.cos(0.5 * th), math.sin(0.5 * th)
+    rx, ry = sh * math.sin(gamma), -sh * math.cos(gamma)
+    cz, sz = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    # [ch, rx, ry, 0] ⊗ [cz, 0, 0, sz]
+    return (ch * cz, rx * cz + ry * sz, ry * cz - rx * sz, ch * sz)
+
+
+def stick_to_tilt(x: float, y: float, pilot_heading: float = 0.0,
+                  alpha_max: float = 0.7) -> tuple[float, float]:
+    """Stick (x forward, y right, each −1..1, in the pilot's frame) → (α, γ) in NED."""
+    r = min(1.0, math.hypot(x, y))
+    gamma = pilot_heading + math.atan2(y, x) if r > 0.0 else 0.0
+    return r * alpha_max, gamma
+
+
+class PilotTilt:
+    """Turns :class:`PilotInput` into setpoints and holds the commanded yaw ψ_d."""
+
+    def __init__(self, gains: PilotGains):
+        self.gains = gains
+        self.reset()
+
+    def reset(self) -> None:
+        self.yaw: float | None = None  # rad, commanded heading; starts at the vehicle's
+
+    def _yaw(self, estimate: Estimate, pilot: PilotInput, dt: float) -> float:
+        if self.yaw is None:
+            w, x, y, z = estimate.q_wb
+            self.yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        r = max(-1.0, min(1.0, pilot.yaw_rate)) * self.gains.yaw_rate_max
+        self.yaw = (self.yaw + r * dt + math.pi) % (2.0 * math.pi) - math.pi
+        return self.yaw
+
+    def update(self, estimate: Estimate, pilot: PilotInput, dt: float) -> AttitudeSetpoint:
+        """Attitude mode: q_d from the tilt, thrust = throttle · thrust_max."""
+        g = self.gains
+        yaw = self._yaw(estimate, pilot, dt)
+        q_d = pilot_attitude(pilot.alpha, pilot.gamma, yaw, g.k_s, g.tilt_max)
+        thr = max(0.0, min(1.0, pilot.throttle)) * g.thrust_max
+        return AttitudeSetpoint(q_d, thr)
+
+    def velocity(self, estimate: Estimate, pilot: PilotInput, dt: float) -> PositionSetpoint:
+        """Velocity mode: the tilt is a horizontal velocity toward γ, throttle a climb rate."""
+        g = self.gains
+        yaw = self._yaw(estimate, pilot, dt)
+        s = max(0.0, min(1.0, g.k_s * pilot.alpha))
+        speed = g.v_max_xy * min(1.0, s / math.sin(g.tilt_max))
+        climb = max(-1.0, min(1.0, pilot.throttle)) * g.v_max_z
+        return PositionSetpoint(None, (speed * math.cos(pilot.gamma), speed * math.sin(pilot.gamma),
+                                       -climb), (0.0, 0.0, 0.0), yaw)

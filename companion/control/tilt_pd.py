@@ -1,0 +1,119 @@
+"""Quaternion yaw/tilt PD (the off-board testbed, quaternion-offboard-controller.txt, §VI.B–C).
+
+The error quaternion ``q̃ = q_d ⊗ q*`` (eq. 28) has its axis in world axes; resolved to body
+axes (eq. 30–31) it is ``q̃_b = q* ⊗ q_d`` (= ``geometry.quat_error(q_d, q)``, taken with
+``q̃_0 ≥ 0`` so the sign of either quaternion does not matter). It is split into a tilt about
+an axis in the body x–y plane followed by a yaw about body z (eq. 32–33):
+
+    q̃_b = q_H ⊗ q_V,  q_H = [cos(α_H/2), sin(α_H/2) r_x, sin(α_H/2) r_y, 0],
+                       q_V = [cos(ψ/2), 0, 0, sin(ψ/2)]
+    α_H = arccos(1 − 2(q1² + q2²))                      (34), computed as 2 atan2(√(q1²+q2²), √(q0²+q3²))
+    ψ   = 2 atan2(q3, q0)                               (35)
+    r_x = (cos(ψ/2) q1 − sin(ψ/2) q2) / sin(α_H/2)      (36)
+    r_y = (sin(ψ/2) q1 + cos(ψ/2) q2) / sin(α_H/2)      (37)
+    β_H = atan2(r_y, r_x)                               (38)
+
+and the moments (eq. 40–42), derivative action straight from the gyros:
+
+    Mx = K_PH α_H cos β_H − K_DH ωx
+    My = K_PH α_H sin β_H − K_DH ωy
+    Mz = K_Pz ψ − K_Dz ωz
+
+``α_H cos β_H = (α_H / sin(α_H/2)) r_x sin(α_H/2)``: the ratio ``α_H / sin(α_H/2)`` → 2 as the
+tilt vanishes, so no division by zero at level. The paper's conclusion suggests an integral
+term; here optional: ``K_IH ∫ α_H (cos β_H, sin β_H) dt`` and ``K_Iz ∫ ψ dt``, each component
+bounded by ``i_max`` (N·m). Units: K_PH, K_Pz in N·m/rad; K_DH, K_Dz in N·m·s/rad. The paper
+gives no gain values; the defaults are sized for the 1.25 kg quad on a 50 Hz, 20 ms loop.
+Outputs ``Mx, My, Mz`` (N·m, body FRD); thrust is passed through.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.control.base import AttitudeSetpoint, Wrench
+from companion.estimate import Estimate
+
+__all__ = ["TiltPdGains", "TiltPdController", "tilt_yaw_split"]
+
+
+@dataclass(frozen=True)
+class TiltPdGains:
+    # defaults sized for the 1.25 kg quad: K_PH = I ωn², K_DH = 2 ζ ωn I with ωn = 5 rad/s,
+    # ζ = 0.8 (tilt) and ωn = 3, ζ = 0.9 on Izz (yaw)
+    k_ph: float = 0.58  # N·m/rad, tilt
+    k_dh: float = 0.1856  # N·m·s/rad
+    k_pz: float = 0.4212  # N·m/rad, yaw
+    k_dz: float = 0.25272  # N·m·s/rad
+    k_ih: float = 0.0  # N·m/(rad·s), optional tilt integral
+    k_iz: float = 0.0  # N·m/(rad·s), optional yaw integral
+    i_max: float = 0.1  # N·m, bound on each integral component
+
+
+def tilt_yaw_split(q_err_b) -> tuple[float, float, float, float]:
+    """``(α_H, β_H, ψ, k)`` of a body error quaternion (eq. 34–38), ``k = α_H/sin(α_H/2)``.
+
+    β_H is 0 when there is no tilt.
+    """
+    q0, q1, q2, q3 = q_err_b
+    if q0 < 0.0:
+        q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+    s_h = math.sqrt(q1 * q1 + q2 * q2)
+    c_h = math.sqrt(q0 * q0 + q3 * q3)
+    alpha = 2.0 * math.atan2(s_h, c_h)
+    psi = 2.0 * math.atan2(q3, q0)
+    k = alpha / s_h if s_h > 1e-9 else 2.0
+    if c_h > 1e-12:
+        cv, sv = q0 / c_h, q3 / c_h  # cos(ψ/2), sin(ψ/2)
+    else:
+        cv, sv = 1.0, 0.0
+    beta = math.atan2(sv * q1 + cv * q2, cv * q1 - sv * q2) if s_h > 1e-12 else 0.0
+    return alpha, beta, psi, k
+
+
+class TiltPdController:
+    """Quaternion yaw/tilt PD (+ optional I); ``update(estimate, setpoint, dt) -> Wrench``."""
+
+    def __init__(self, gains: TiltPdGains):
+        self.gains = gains
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = [0.0, 0.0, 0.0]  # N·m: tilt x, tilt y, yaw
+
+    def update(self, estimate: Estimate, setpoint: AttitudeSetpoint, dt: float) -> Wrench:
+        g = self.gains
+        w, x, y, z = estimate.q_wb
+        dw, dx, dy, dz = setpoint.q_d
+        # q̃_b = q* ⊗ q_d
+        q0 = w * dw + x * dx + y * dy + z * dz
+        q1 = w * dx - x * dw - y * dz + z * dy
+        q2 = w * dy + x * dz - y * dw - z * dx
+        q3 = w * dz - x * dy + y * dx - z * dw
+        if q0 < 0.0:
+            q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+        s_h = math.sqrt(q1 * q1 + q2 * q2)
+        c_h = math.sqrt(q0 * q0 + q3 * q3)
+        alpha = 2.0 * math.atan2(s_h, c_h)
+        psi = 2.0 * math.atan2(q3, q0)
+        k = alpha / s_h if s_h > 1e-9 else 2.0
+        if c_h > 1e-12:
+            cv, sv = q0 / c_h, q3 / c_h
+        else:
+            cv, sv = 1.0, 0.0
+        ex = k * (cv * q1 - sv * q2)  # α_H cos β_H
+        ey = k * (sv * q1 + cv * q2)  # α_H sin β_H
+        om = estimate.omega_b
+        mx = g.k_ph * ex - g.k_dh * om[0]
+        my = g.k_ph * ey - g.k_dh * om[1]
+        mz = g.k_pz * psi - g.k_dz * om[2]
+        if g.k_ih != 0.0 or g.k_iz != 0.0:
+            i, im = self.integral, g.i_max
+            i[0] = max(-im, min(im, i[0] + g.k_ih * ex * dt))
+            i[1] = max(-im, min(im, i[1] + g.k_ih * ey * dt))
+            i[2] = max(-im, min(im, i[2] + g.k_iz * psi * dt))
+            mx += i[0]
+            my += i[1]
+            mz += i[2]
+        return Wrench(setpoint.thrust, mx, my, mz)

@@ -1,0 +1,493 @@
+"""Attitude EKF (quaternion + gyro bias) on filterpy, with chi-square gating.
+
+The disturbance-and-noise study (pid-ekf-disturbance-noise.txt §2.5, eqs. 11–19) filters the
+quad-rotor's noisy sensors with an EKF: ``x_{k+1} = f(x_k, u_k) + w_k``, ``y_k = h(x_k) + v_k``,
+Jacobians ``A = ∂f/∂x``, ``C = ∂h/∂x``. Here the state is ``x = [q_w, q_x, q_y, q_z, b_x, b_y,
+b_z]`` (q = q_wb, body FRD → world NED; b the gyro bias in body axes, rad/s):
+
+- predict, gyro ω (rad/s) over dt: ``q' = q ⊗ exp((ω − b) dt)``, ``b' = b``;
+  ``∂q'/∂q = R_exp`` (right-multiplication by exp), ``∂q'/∂b = −dt L(q) J_exp``.
+- accelerometer: ``z = f_b / ‖f_b‖`` and ``h(q) = R(q)ᵀ u`` with ``u = (a_w − g)/‖a_w − g‖``
+  (``−e_z`` up when unaccelerated), noise inflated by ``|‖f‖ − g|`` (a multirotor's accel
+  x/y read drag, not gravity, while it accelerates); with GPS, the tilt from velocity
+  matching (``velmatch``) enters as the same direction measurement.
+- magnetometer, heading only: ``z = ψ_m`` from the field de-rotated by the estimated roll and
+  pitch, ``h(q) = yaw(q) = atan2(2(wz + xy), 1 − 2(y² + z²))`` — a magnetic disturbance moves
+  the heading, not the tilt.
+Each update is gated: Mahalanobis ``d² = yᵀ S⁻¹ y`` above the χ² quantile (``gate_p``) leaves the
+state untouched and counts a rejection; after ``reopen_s`` of continuous accelerometer
+rejection with ``‖f‖ ≈ g`` (not a tilted, accelerating multirotor, whose ‖f‖ = g / cos θ), the
+attitude is re-initialised from TRIAD (so a 90° error converges); after twice that of
+magnetometer rejection the heading alone is re-initialised.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from scipy.stats import chi2
+
+from companion.estimate import Estimate, EstimatorHealth
+from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite, wrap_pi
+from companion.estimators.quest import accel_mag_quat
+from companion.estimators.velmatch import VelocityMatcher
+from mavhil.geometry import IDENTITY, euler_to_quat, quat_exp, quat_mul, quat_rotate_inv, \
+    quat_to_euler
+from mavhil.measurements import SensorFrame
+
+__all__ = ["AttitudeEkfConfig", "AttitudeEkf", "f_att", "F_att", "quat_exp_jacobian",
+           "h_dir", "H_dir", "h_yaw", "H_yaw", "gated_fuse"]
+
+
+# ------------------------------------------------------------------ pure model functions
+def quat_exp_jacobian(rv) -> np.ndarray:
+    """``∂ quat_exp(θ) / ∂θ`` (4 × 3) at rotation vector θ."""
+    x, y, z = rv
+    a = math.sqrt(x * x + y * y + z * z)
+    if a < 1e-6:
+        s, ds_over_a = 0.5 - a * a / 48.0, -1.0 / 24.0
+    else:
+        s = math.sin(0.5 * a) / a
+        ds_over_a = (0.5 * math.cos(0.5 * a) * a - math.sin(0.5 * a)) / (a * a * a)
+    return np.array([
+        [-0.5 * s * x, -0.5 * s * y, -0.5 * s * z],
+        [s + ds_over_a * x * x, ds_over_a * x * y, ds_over_a * x * z],
+        [ds_over_a * y * x, s + ds_over_a * y * y, ds_over_a * y * z],
+        [ds_over_a * z * x, ds_over_a * z * y, s + ds_over_a * z * z]])
+
+
+_I7 = np.eye(7)
+_I4 = np.eye(4)
+_I3 = np.eye(3)
+
+
+def _lmat(q) -> np.ndarray:
+    """L(q) with ``q ⊗ p = L(q) p``."""
+    w, x, y, z = q
+    return np.array([[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]])
+
+
+def _rmat(p) -> np.ndarray:
+    """R(p) with ``q ⊗ p = R(p) q``."""
+    w, x, y, z = p
+    return np.array([[w, -x, -y, -z], [x, w, z, -y], [y, -z, w, x], [z, y, -x, w]])
+
+
+def f_att(x: np.ndarray, gyro, dt: float) -> np.ndarray:
+    """State transition: ``q ⊗ exp((ω − b) dt)``, bias constant."""
+    q = (x[0], x[1], x[2], x[3])
+    rv = ((gyro[0] - x[4]) * dt, (gyro[1] - x[5]) * dt, (gyro[2] - x[6]) * dt)
+    qn = quat_mul(q, quat_exp(rv))
+    return np.array([qn[0], qn[1], qn[2], qn[3], x[4], x[5], x[6]])
+
+
+def F_att(x: np.ndarray, gyro, dt: float) -> np.ndarray:
+    """``∂f_att/∂x`` (7 × 7)."""
+    rv = ((gyro[0] - x[4]) * dt, (gyro[1] - x[5]) * dt, (gyro[2] - x[6]) * dt)
+    F = _I7.copy()
+    F[:4, :4] = _rmat(quat_exp(rv))
+    F[:4, 4:] = -dt * _lmat(x[:4]) @ quat_exp_jacobian(rv)
+    return F
+
+
+def h_dir(x: np.ndarray, u) -> np.ndarray:
+    """``R(q)ᵀ u``: a world unit vector u seen in body axes (quat_to_matrix's form of R)."""
+    w, qx, qy, qz = x[0], x[1], x[2], x[3]
+    r0, r1, r2 = u
+    return np.array([
+        (1 - 2 * (qy * qy + qz * qz)) * r0 + 2 * (qx * qy + w * qz) * r1 + 2 * (qx * qz - w * qy) * r2,
+        2 * (qx * qy - w * qz) * r0 + (1 - 2 * (qx * qx + qz * qz)) * r1 + 2 * (qy * qz + w * qx) * r2,
+        2 * (qx * qz + w * qy) * r0 + 2 * (qy * qz - w * qx) * r1 + (1 - 2 * (qx * qx + qy * qy)) * r2,
+    ])
+
+
+def H_dir(x: np.ndarray, u) -> np.ndarray:
+    """``∂h_dir/∂x`` (3 × 7)."""
+    w, qx, qy, qz = x[0], x[1], x[2], x[3]
+    r0, r1, r2 = u
+    H = np.zeros((3, 7))
+    H[0, :4] = (2 * qz * r1 - 2 * qy * r2, 2 * qy * r1 + 2 * qz * r2,
+                -4 * qy * r0 + 2 * qx * r1 - 2 * w * r2, -4 * qz * r0 + 2 * w * r1 + 2 * qx * r2)
+    H[1, :4] = (-2 * qz * r0 + 2 * qx * r2, 2 * qy * r0 - 4 * qx * r1 + 2 * w * r2,
+                2 * qx * r0 + 2 * qz * r2, -2 * w * r0 - 4 * qz * r1 + 2 * qy * r2)
+    H[2, :4] = (2 * qy * r0 - 2 * qx * r1, 2 * qz * r0 - 2 * w * r1 - 4 * qx * r2,
+                2 * w * r0 + 2 * qz * r1 - 4 * qy * r2, 2 * qx * r0 + 2 * qy * r1)
+    return H
+
+
+def h_yaw(x: np.ndarray) -> np.ndarray:
+    """ZYX yaw of q, rad."""
+    w, qx, qy, qz = x[0], x[1], x[2], x[3]
+    return np.array([math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))])
+
+
+def H_yaw(x: np.ndarray) -> np.ndarray:
+    """``∂h_yaw/∂x`` (1 × 7)."""
+    w, qx, qy, qz = x[0], x[1], x[2], x[3]
+    a = 2 * (w * qz + qx * qy)
+    c = 1 - 2 * (qy * qy + qz * qz)
+    d = a * a + c * c
+    H = np.zeros((1, 7))
+    # dψ = (c da − a dc) / (a² + c²)
+    H[0, 0] = c * 2 * qz / d
+    H[0, 1] = c * 2 * qy / d
+    H[0, 2] = (c * 2 * qx + a * 4 * qy) / d
+    H[0, 3] = (c * 2 * w + a * 4 * qz) / d
+    return H
+
+
+def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, int]:
+    """One filterpy update for several measurement blocks ``(z, H, h, R, gate, angle)``.
+
+    ``H`` is the block's Jacobian rows, ``h`` its predicted measurement at the current state,
+    ``gate`` the χ² threshold for its dimension, ``angle`` True when its residual is an angle
+    (wrapped to ±π). Each block is gated on its own Mahalanobis distance ``yᵀ S⁻¹ y`` (S the
+    block's part of the joint innovation covariance); the first failing block is dropped and
+    the rest fused again, so a rejected block never touches the state. Returns the accepted
+    flags, the largest ``d²/gate`` seen, and how many blocks were rejected.
+    """
+    ok = [True] * len(blocks)
+    worst = 0.0
+    rejected = 0
+    while any(ok):
+        idx = [k for k, v in enumerate(ok) if v]
+        use = [blocks[k] for k in idx]
+        z = np.concatenate([b[0] for b in use]).reshape(-1, 1)
+        H = np.vstack([b[1] for b in use])
+        hx = np.concatenate([b[2] for b in use]).reshape(-1, 1)
+        n = z.shape[0]
+        R = np.zeros((n, n))
+        angles = []
+        i = 0
+        for b in use:
+            m = b[0].shape[0]
+            R[i:i + m, i:i + m] = b[3]
+            if b[5]:
+                angles.append(i)
+            i += m
+
+        def residual(za, zb):
+            y = za - zb
+            for j in angles:
+                y[j, 0] = wrap_pi(float(y[j, 0]))
+            return y
+
+        x_old, P_old = ekf.x.copy(), ekf.P.copy()
+        ekf.update(z, lambda _x: H, lambda _x: hx, R=R, residual=residual)
+        y = ekf.y[:, 0]
+        S = ekf.S
+        bad = None
+        i = 0
+        for k, b in zip(idx, use):
+            m = b[0].shape[0]
+            yb = y[i:i + m]
+            d2 = float(yb @ np.linalg.solve(S[i:i + m, i:i + m], yb)) if m > 1 else \
+                float(yb[0] * yb[0] / S[i, i])
+            r = d2 / b[4]
+            if r > worst:
+                worst = r
+            if r > 1.0 and bad is None:
+                bad = k
+            i += m
+        if bad is None:
+            return ok, worst, rejected
+        ekf.x, ekf.P = x_old, P_old
+        ok[bad] = False
+        rejected += 1
+    return ok, worst, rejected
+
+
+# ------------------------------------------------------------------ the filter
+@dataclass(frozen=True)
+class AttitudeEkfConfig:
+    gyro_noise: float = 0.005  # rad/s, 1σ per sample
+    bias_walk: float = 2e-4  # rad/s/√s, gyro bias random walk
+    accel_noise: float = 0.15  # m/s², 1σ
+    accel_norm_inflation: float = 3.0  # σ_dir += this · |‖f‖ − g| / g
+    mag_heading_noise: float = 0.03  # rad, 1σ
+    gps_vel_noise: float = 0.05  # m/s, 1σ, for velocity matching
+    gps_baseline: float = 1.0  # s
+    accel_gps_inflation: float = 3.0  # accel σ factor while GPS velocity matching aids
+    gate_p: float = 0.9999  # χ² gate probability
+    reopen_s: float = 1.0  # s
+    p0_att: float = 0.05  # initial 1σ of each quaternion component
+    p0_bias: float = 0.05  # rad/s
+    mag_w: tuple[float, float, float] = DEFAULT_MAG_NED  # tesla, NED
+    accel_model: str = "multirotor"  # "multirotor" | "naive"
+    q0: tuple[float, float, float, float] = IDENTITY
+    gravity: float = GRAVITY
+    gyro_max: float = 35.0
+    accel_max: float = 160.0
+    mag_min: float = 5e-6
+    mag_max: float = 2e-4
+
+
+class AttitudeEkf:
+    """Build whole in ``__init__``; ``predict(gyro, dt)``, ``update_accel(f_b)``,
+    ``update_mag(m_b)``, ``update_tilt(dtheta_w, sigma)``, or all at once ``update(frame, dt)``."""
+
+    def __init__(self, config: AttitudeEkfConfig = AttitudeEkfConfig()):
+        self.config = config
+        self._gate3 = float(chi2.ppf(config.gate_p, 3))
+        self._gate1 = float(chi2.ppf(config.gate_p, 1))
+        self.reset()
+
+    def reset(self, q0=None) -> None:
+        c = self.config
+        ekf = ExtendedKalmanFilter(dim_x=7, dim_z=3)
+        q = c.q0 if q0 is None else q0
+        ekf.x = np.array([[q[0]], [q[1]], [q[2]], [q[3]], [0.0], [0.0], [0.0]])
+        ekf.P = np.diag([c.p0_att ** 2] * 4 + [c.p0_bias ** 2] * 3)
+        self._ekf = ekf
+        self._omega = (0.0, 0.0, 0.0)
+        self._t = 0.0
+        self._rejected = 0
+        self._ratio = 0.0
+        self._acc_bad_s = 0.0
+        self._mag_bad_s = 0.0
+        self._gps_until = -1.0
+        self._good_s = 0.0
+        self._last_mag = None
+        self._f_lp = None
+        self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
+
+    # ---- pieces
+    def predict(self, gyro, dt: float) -> bool:
+        c = self.config
+        if not (finite(gyro) and math.isfinite(dt) and dt > 0.0) or \
+                max(abs(gyro[0]), abs(gyro[1]), abs(gyro[2])) > c.gyro_max:
+            self._rejected += 1
+            return False
+        ekf = self._ekf
+        x = ekf.x[:, 0]
+        F = F_att(x, gyro, dt)
+        xn = f_att(x, gyro, dt)
+        # process noise: gyro white noise through ∂q'/∂b (same map as −ω), bias random walk
+        G = F[:4, 4:]
+        Q = np.zeros((7, 7))
+        Q[:4, :4] = (c.gyro_noise ** 2) * (G @ G.T)
+        Q[4:, 4:] = np.eye(3) * (c.bias_walk ** 2 * dt)
+        ekf.P = F @ ekf.P @ F.T + Q
+        self._set_x(xn)
+        self._omega = (gyro[0] - xn[4], gyro[1] - xn[5], gyro[2] - xn[6])
+        return True
+
+    def _set_x(self, x: np.ndarray) -> None:
+        """Store x with q normalised (w ≥ 0), and P projected through the normalisation,
+        ``J = (I − q qᵀ) / |q|``, so no variance is left along the unit-norm direction."""
+        n = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3])
+        x = x / n
+        x[4:] *= n
+        if x[0] < 0.0:
+            x[:4] = -x[:4]
+        self._ekf.x = x.reshape(7, 1)
+        q = x[:4]
+        J4 = (_I4 - np.outer(q, q)) / n
+        P = self._ekf.P
+        P[:4, :] = J4 @ P[:4, :]
+        P[:, :4] = P[:, :4] @ J4.T
+        self._ekf.P = 0.5 * (P + P.T)
+
+    def _fuse(self, blocks) -> list[bool]:
+        ok, worst, rejected = gated_fuse(self._ekf, blocks)
+        self._ratio = worst
+        self._rejected += rejected
+        if any(ok):
+            self._set_x(self._ekf.x[:, 0])
+        return ok
+
+    def _accel_block(self, f_b, a_w=(0.0, 0.0, 0.0)):
+        c = self.config
+        if not finite(f_b):
+            self._rejected += 1
+            return None, 0.0
+        fn = math.sqrt(f_b[0] ** 2 + f_b[1] ** 2 + f_b[2] ** 2)
+        if not 0.2 * c.gravity < fn < c.accel_max:
+            self._rejected += 1
+            return None, 0.0
+        g = c.gravity
+        u = (a_w[0], a_w[1], a_w[2] - g)
+        un = math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)
+        u = (u[0] / un, u[1] / un, u[2] / un)
+        z = np.array([f_b[0] / fn, f_b[1] / fn, f_b[2] / fn])
+        sigma = c.accel_noise / g
+        if c.accel_model == "multirotor":
+            sigma += c.accel_norm_inflation * abs(fn - g) / g
+            if self._t <= self._gps_until:
+                # a multirotor's accelerometer reads "level" whenever it accelerates: with GPS
+                # velocity matching available it only steadies the tilt
+                sigma *= c.accel_gps_inflation
+        x = self._ekf.x[:, 0]
+        return (z, H_dir(x, u), h_dir(x, u), _I3 * (sigma * sigma), self._gate3, False), fn
+
+    def _accel_result(self, ok: bool, f_b, fn: float, dt: float) -> None:
+        c = self.config
+        g = c.gravity
+        if ok:
+            self._acc_bad_s = 0.0
+            self._good_s += dt
+        else:
+            self._good_s = 0.0
+            self._acc_bad_s += dt
+            if self._acc_bad_s > c.reopen_s and abs(fn - g) < 0.05 * g:
+                self._reinit(self._f_lp or f_b, self._last_mag)
+                self._acc_bad_s = 0.0
+
+    def _mag_block(self, m_b):
+        c = self.config
+        if not finite(m_b):
+            self._rejected += 1
+            return None
+        mn = math.sqrt(m_b[0] ** 2 + m_b[1] ** 2 + m_b[2] ** 2)
+        if not c.mag_min < mn < c.mag_max:
+            self._rejected += 1
+            return None
+        roll, pitch, yaw = quat_to_euler(self.q_wb)
+        psi = self._mag_yaw(m_b, roll, pitch)
+        x = self._ekf.x[:, 0]
+        self._mag_psi = (roll, pitch, psi)
+        return (np.array([psi]), H_yaw(x), h_yaw(x), np.array([[c.mag_heading_noise ** 2]]),
+                self._gate1, True)
+
+    def _mag_result(self, ok: bool, dt: float) -> None:
+        if ok:
+            self._mag_bad_s = 0.0
+            return
+        self._mag_bad_s += dt
+        if self._mag_bad_s > 2.0 * self.config.reopen_s:
+            self._reset_heading(self._mag_psi[2], 0.05)
+            self._mag_bad_s = 0.0
+
+    def _reset_heading(self, psi: float, sigma: float) -> None:
+        """Turn the estimate about world z to heading psi, tilt untouched: ``q' = q_z(Δψ) ⊗ q``,
+        ``P' = L P Lᵀ`` plus σ² along the world-z rotation direction ``½ [0, e_z] ⊗ q'``."""
+        x = self._ekf.x[:, 0].copy()
+        dpsi = wrap_pi(psi - float(h_yaw(x)[0]))
+        qz = (math.cos(0.5 * dpsi), 0.0, 0.0, math.sin(0.5 * dpsi))
+        L = _I7.copy()
+        L[:4, :4] = _lmat(qz)
+        x = L @ x
+        d = np.zeros(7)
+        d[:4] = 0.5 * _lmat((0.0, 0.0, 0.0, 1.0)) @ x[:4]
+        self._ekf.P = L @ self._ekf.P @ L.T + sigma * sigma * np.outer(d, d)
+        self._set_x(x)
+
+    def update_accel(self, f_b, a_w=(0.0, 0.0, 0.0), dt: float = 0.02) -> bool:
+        """Gravity direction from specific force f_b (m/s², body), world accel a_w if known."""
+        block, fn = self._accel_block(f_b, a_w)
+        if block is None:
+            return False
+        ok = self._fuse([block])[0]
+        self._accel_result(ok, f_b, fn, dt)
+        return ok
+
+    def update_tilt(self, dtheta_w, sigma: float) -> bool:
+        """World tilt error δθ (rad) from velocity matching, as a direction measurement."""
+        q = self.q_wb
+        qc = quat_mul(quat_exp(dtheta_w), q)
+        u = (0.0, 0.0, -1.0)
+        z = np.array(quat_rotate_inv(qc, u))
+        x = self._ekf.x[:, 0]
+        return self._fuse([(z, H_dir(x, u), h_dir(x, u), _I3 * (sigma * sigma), self._gate3,
+                            False)])[0]
+
+    def update_mag(self, m_b, dt: float = 0.02) -> bool:
+        """Heading from the field m_b (tesla, body) de-rotated by the estimated roll/pitch."""
+        block = self._mag_block(m_b)
+        if block is None:
+            return False
+        ok = self._fuse([block])[0]
+        self._mag_result(ok, dt)
+        return ok
+
+    def _mag_yaw(self, m_b, roll, pitch) -> float:
+        # level the field: m_h = Ry(pitch) Rx(roll) m_b; ψ = β_ref − β_h
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        mx, my, mz = m_b
+        y1 = cr * my - sr * mz
+        z1 = sr * my + cr * mz
+        x2 = cp * mx + sp * z1
+        mw = self.config.mag_w
+        return wrap_pi(math.atan2(mw[1], mw[0]) - math.atan2(y1, x2))
+
+    def _reinit(self, f_b, m_b, keep_bias: bool = False) -> None:
+        """Attitude from TRIAD on the low-passed accelerometer and the magnetometer."""
+        c = self.config
+        m = m_b if m_b is not None and finite(m_b) and any(m_b) else \
+            quat_rotate_inv(self.q_wb, c.mag_w)
+        q = accel_mag_quat(f_b, m, c.mag_w, method="triad", gravity=c.gravity)
+        x = self._ekf.x[:, 0].copy()
+        x[:4] = q
+        self._reset_att_cov(0.01)
+        if not keep_bias:
+            x[4:] = 0.0  # a bias learned while the attitude was this far off is meaningless
+            self._ekf.P[4:, 4:] = np.eye(3) * c.p0_bias ** 2
+        self._set_x(x)
+        # the velocity-matching window integrated the old, wrong attitude
+        self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
+        self._gps_until = -1.0
+
+    def _reset_att_cov(self, sigma: float) -> None:
+        P = self._ekf.P.copy()
+        P[:4, :] = 0.0
+        P[:, :4] = 0.0
+        P[:4, :4] = np.eye(4) * sigma ** 2
+        self._ekf.P = P
+
+    # ---- the Estimator interface
+    def update(self, frame: SensorFrame, dt: float) -> Estimate:
+        imu = frame.imu
+        if frame.t < self._t:
+            self._rejected += 1
+            return self.estimate()
+        self._last_mag = imu.mag_b
+        f = imu.accel_b
+        if finite(f) and max(abs(f[0]), abs(f[1]), abs(f[2])) < self.config.accel_max:
+            # low-passed (τ ≈ 0.5 s) specific force: what a re-initialisation levels on
+            lp = self._f_lp
+            a = min(1.0, dt / 0.5) if lp is not None else 1.0
+            lp = lp or f
+            self._f_lp = tuple(lp[i] + a * (f[i] - lp[i]) for i in range(3))
+        if self.predict(imu.gyro_b, dt):
+            self._t = frame.t
+            ab, fn = self._accel_block(imu.accel_b)
+            # the heading needs the tilt: no magnetometer while the accelerometer disagrees
+            mb = self._mag_block(imu.mag_b) if imu.mag_b is not None and \
+                self._acc_bad_s < 0.2 else None
+            blocks = [b for b in (ab, mb) if b is not None]
+            if blocks:
+                res = iter(self._fuse(blocks))
+                if ab is not None:
+                    self._accel_result(next(res), imu.accel_b, fn, dt)
+                if mb is not None:
+                    self._mag_result(next(res), dt)
+            if finite(imu.accel_b):
+                self._vm.record(imu.t, self.q_wb, imu.accel_b, dt)
+            if frame.gps is not None and self.config.accel_model == "multirotor":
+                d = self._vm.gps(frame.gps)
+                # velocity matching only aids a filter whose accelerometer and magnetometer
+                # agree with it: its window integrates the attitude, errors included
+                if d is not None and self._acc_bad_s == 0.0 and self._mag_bad_s == 0.0:
+                    self._gps_until = frame.t + 0.5
+                    self.update_tilt(d, self._vm.noise(self.config.gps_vel_noise) * 2.0)
+        return self.estimate()
+
+    @property
+    def q_wb(self):
+        x = self._ekf.x
+        return (float(x[0, 0]), float(x[1, 0]), float(x[2, 0]), float(x[3, 0]))
+
+    @property
+    def covariance(self) -> np.ndarray:
+        return self._ekf.P.copy()
+
+    def estimate(self) -> Estimate:
+        x = self._ekf.x[:, 0]
+        return Estimate(
+            t=self._t, q_wb=self.q_wb, omega_b=self._omega,
+            gyro_bias_b=(float(x[4]), float(x[5]), float(x[6])),
+            health=EstimatorHealth(converged=self._good_s > 1.0, rejected=self._rejected,
+                                   innovation_ratio=self._ratio))

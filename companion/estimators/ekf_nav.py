@@ -1,0 +1,377 @@
+"""Navigation EKF: position, velocity, attitude, gyro and accelerometer bias, barometer offset.
+
+State (17): ``x = [p_w (3, m NED), v_w (3, m/s NED), q_wb (4), b_g (3, rad/s body),
+b_a (3, m/s² body), b_baro (1, m)]``. filterpy's ExtendedKalmanFilter holds x and P; the model
+(the disturbance study's EKF, pid-ekf-disturbance-noise.txt eqs. 11–19, on a strapdown model):
+
+- predict with the IMU as input, ``u = f_b − b_a``, ``a_w = R(q) u + g``:
+  ``p' = p + v dt + ½ a_w dt²``, ``v' = v + a_w dt``, ``q' = q ⊗ exp((ω − b_g) dt)``.
+  ``∂(R(q)u)/∂q = H_dir(q*, u) · diag(1, −1, −1, −1)`` since ``R(q) = R(q*)ᵀ``.
+- GPS position and velocity at their measurement time ``GpsSample.t`` (they arrive one GPS
+  delay later): the innovation is taken against the state buffered at that time,
+  ``y = z − [p, v](t_meas)``, and applied to the current state (the usual delayed-fusion
+  approximation: P and H of now).
+- barometer ``h_b = −p_z + b_baro`` (so GPS and range finder calibrate it; its reference is
+  the first pressure, taken to be at the initial altitude ``−p0_z``); range finder over
+  flat ground ``d R₂₂ = −p_z`` inside its valid range.
+- multirotor drag model on the accelerometer x/y: thrust is along body z, so
+  ``f_xy = −(k_d/m) (R(q)ᵀ v)_xy + b_a,xy``; it makes velocity and tilt observable between GPS
+  fixes (and through a GPS dropout) instead of assuming ``f ≈ −g``.
+- magnetometer, heading only (``h_yaw``), as in the attitude EKF.
+Every block is χ²-gated (``gated_fuse``); rejected samples are counted. When the motion
+measurements (drag, GPS) stay rejected for ``realign_s`` while the vehicle is unaccelerated,
+the attitude is far off (e.g. 90°): it is re-levelled from accelerometer + magnetometer (TRIAD)
+with velocity from GPS, as PX4's EKF2 resets on sustained innovation failures.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_left
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from scipy.stats import chi2
+
+from companion.estimate import Estimate, EstimatorHealth
+from companion.estimators.altitude import pressure_altitude
+from companion.estimators.quest import accel_mag_quat
+from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite, wrap_pi
+from companion.estimators.ekf_attitude import H_dir, H_yaw, gated_fuse, h_dir, h_yaw, \
+    quat_exp_jacobian, _lmat, _rmat
+from mavhil.geometry import IDENTITY, quat_exp, quat_mul, quat_to_euler
+from mavhil.measurements import SensorFrame
+
+__all__ = ["NavEkfConfig", "NavEkf", "f_nav", "F_nav", "h_drag", "H_drag"]
+
+N = 17
+P_, V_, Q_, BG, BA, BB = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), \
+    slice(13, 16), 16
+_CONJ = np.diag([1.0, -1.0, -1.0, -1.0])
+
+
+def f_nav(x: np.ndarray, gyro, accel, dt: float, g: float = GRAVITY) -> np.ndarray:
+    """Strapdown transition (see module docstring)."""
+    q = x[Q_]
+    u = (accel[0] - x[13], accel[1] - x[14], accel[2] - x[15])
+    aw = h_dir(_CONJ @ q, u)  # R(q) u
+    aw[2] += g
+    xn = x.copy()
+    xn[P_] = x[P_] + x[V_] * dt + 0.5 * aw * dt * dt
+    xn[V_] = x[V_] + aw * dt
+    rv = ((gyro[0] - x[10]) * dt, (gyro[1] - x[11]) * dt, (gyro[2] - x[12]) * dt)
+    xn[Q_] = quat_mul(q, quat_exp(rv))
+    return xn
+
+
+def F_nav(x: np.ndarray, gyro, accel, dt: float) -> np.ndarray:
+    """``∂f_nav/∂x`` (17 × 17)."""
+    q = x[Q_]
+    u = (accel[0] - x[13], accel[1] - x[14], accel[2] - x[15])
+    qc = _CONJ @ q
+    dA_dq = H_dir(np.r_[qc, 0, 0, 0], u)[:, :4] @ _CONJ  # ∂(R(q)u)/∂q, 3 × 4
+    R = _rot(q)
+    F = np.eye(N)
+    F[P_, V_] = np.eye(3) * dt
+    F[P_, Q_] = 0.5 * dt * dt * dA_dq
+    F[P_, BA] = -0.5 * dt * dt * R
+    F[V_, Q_] = dt * dA_dq
+    F[V_, BA] = -dt * R
+    rv = ((gyro[0] - x[10]) * dt, (gyro[1] - x[11]) * dt, (gyro[2] - x[12]) * dt)
+    F[Q_, Q_] = _rmat(quat_exp(rv))
+    F[Q_, BG] = -dt * _lmat(q) @ quat_exp_jacobian(rv)
+    return F
+
+
+def _rot(q) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def h_drag(x: np.ndarray, c: float) -> np.ndarray:
+    """Accelerometer x/y on a multirotor: ``−c (R(q)ᵀ v)_xy + b_a,xy``, c = k_d/m (1/s)."""
+    vb = h_dir(x[Q_], x[V_])
+    return np.array([-c * vb[0] + x[13], -c * vb[1] + x[14]])
+
+
+def H_drag(x: np.ndarray, c: float) -> np.ndarray:
+    """``∂h_drag/∂x`` (2 × 17)."""
+    H = np.zeros((2, N))
+    H[:, Q_] = -c * H_dir(x[Q_], x[V_])[:2, :4]
+    H[:, V_] = -c * _rot(x[Q_]).T[:2]
+    H[0, 13] = 1.0
+    H[1, 14] = 1.0
+    return H
+
+
+@dataclass(frozen=True)
+class NavEkfConfig:
+    gyro_noise: float = 0.005  # rad/s per sample
+    accel_noise: float = 0.15  # m/s² per sample
+    gyro_bias_walk: float = 2e-4  # rad/s/√s
+    accel_bias_walk: float = 2e-3  # m/s²/√s
+    baro_walk: float = 0.05  # m/√s
+    drag_c: float = 0.25  # k_d / m, 1/s (0 disables the drag measurement)
+    drag_noise: float = 0.3  # m/s², model error of the drag measurement
+    mag_heading_noise: float = 0.03  # rad
+    baro_noise: float = 0.15  # m
+    range_noise: float = 0.03  # m
+    gps_pos_floor: float = 0.3  # m, lower bound on the GPS 1σ
+    gps_vel_noise: float = 0.1  # m/s
+    gate_p: float = 0.9999
+    mag_w: tuple[float, float, float] = DEFAULT_MAG_NED
+    q0: tuple[float, float, float, float] = IDENTITY
+    p0: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    p0_pos: float = 5.0  # m
+    p0_vel: float = 1.0  # m/s
+    p0_att: float = 0.02  # per quaternion component (≈ 2.3°): start from a levelled attitude
+    p0_gyro_bias: float = 0.02
+    p0_accel_bias: float = 0.1
+    realign_s: float = 1.0  # s of continuous rejection (unaccelerated) before re-levelling
+    gravity: float = GRAVITY
+    history_s: float = 1.0  # s of state history for delayed GPS
+
+
+class NavEkf:
+    """``update(frame, dt) -> Estimate`` with p_w, v_w, altitude and climb rate."""
+
+    def __init__(self, config: NavEkfConfig = NavEkfConfig()):
+        self.config = config
+        self._gates = {k: float(chi2.ppf(config.gate_p, k)) for k in (1, 2, 3, 6)}
+        self.reset()
+
+    def reset(self) -> None:
+        c = self.config
+        ekf = ExtendedKalmanFilter(dim_x=N, dim_z=6)
+        x = np.zeros(N)
+        x[P_] = c.p0
+        x[Q_] = c.q0
+        ekf.x = x.reshape(N, 1)
+        ekf.P = np.diag([c.p0_pos ** 2] * 3 + [c.p0_vel ** 2] * 3 + [c.p0_att ** 2] * 4
+                        + [c.p0_gyro_bias ** 2] * 3 + [c.p0_accel_bias ** 2] * 3 + [1.0])
+        self._ekf = ekf
+        self._t = 0.0
+        self._omega = (0.0, 0.0, 0.0)
+        self._rejected = 0
+        self._ratio = 0.0
+        self._p_ref = None
+        self._hist: deque = deque(maxlen=max(8, int(c.history_s * 60)))  # (t, p, v)
+        self._hist_t: deque = deque(maxlen=self._hist.maxlen)
+        self._last_gps_t = -math.inf
+        self._gps_ok_t = -math.inf
+        self._good_s = 0.0
+        self._bad_s = 0.0
+        self._realigned = 0
+
+    @property
+    def x(self) -> np.ndarray:
+        return self._ekf.x[:, 0]
+
+    def _set_x(self, x: np.ndarray) -> None:
+        q = x[Q_]
+        n = math.sqrt(float(q @ q))
+        x = x.copy()
+        x[Q_] = q / n if q[0] >= 0.0 else -q / n
+        self._ekf.x = x.reshape(N, 1)
+        qn = x[Q_]
+        J4 = (np.eye(4) - np.outer(qn, qn)) / n
+        P = self._ekf.P
+        P[Q_, :] = J4 @ P[Q_, :]
+        P[:, Q_] = P[:, Q_] @ J4.T
+        self._ekf.P = 0.5 * (P + P.T)
+
+    def predict(self, gyro, accel, dt: float) -> bool:
+        c = self.config
+        if not (finite(gyro) and finite(accel) and dt > 0.0 and math.isfinite(dt)) or \
+                max(abs(v) for v in gyro) > 35.0 or max(abs(v) for v in accel) > 160.0:
+            self._rejected += 1
+            return False
+        ekf = self._ekf
+        x = self.x
+        F = F_nav(x, gyro, accel, dt)
+        xn = f_nav(x, gyro, accel, dt, c.gravity)
+        Q = np.zeros((N, N))
+        G = F[Q_, BG]
+        Q[Q_, Q_] = c.gyro_noise ** 2 * (G @ G.T)
+        Gv = F[V_, BA]
+        Q[V_, V_] = c.accel_noise ** 2 * (Gv @ Gv.T)
+        Q[BG, BG] = np.eye(3) * c.gyro_bias_walk ** 2 * dt
+        Q[BA, BA] = np.eye(3) * c.accel_bias_walk ** 2 * dt
+        Q[BB, BB] = c.baro_walk ** 2 * dt
+        ekf.P = F @ ekf.P @ F.T + Q
+        self._set_x(xn)
+        self._omega = (gyro[0] - xn[10], gyro[1] - xn[11], gyro[2] - xn[12])
+        return True
+
+    def _fuse(self, blocks) -> list[bool]:
+        if not blocks:
+            return []
+        ok, worst, rejected = gated_fuse(self._ekf, blocks)
+        self._ratio = worst
+        self._rejected += rejected
+        if any(ok):
+            self._set_x(self.x)
+        return ok
+
+    def _past(self, t: float):
+        """Buffered (p, v) at time t, linearly interpolated, or None outside the buffer."""
+        ts = self._hist_t
+        if not ts or t < ts[0] - 1e-9 or t > ts[-1] + 0.05:
+            return None
+        i = bisect_left(ts, t)
+        if i >= len(ts):
+            return self._hist[-1][1:]
+        if i == 0 or ts[i] == t:
+            return self._hist[i][1:]
+        t0, p0, v0 = self._hist[i - 1]
+        t1, p1, v1 = self._hist[i]
+        a = (t - t0) / (t1 - t0)
+        return p0 + a * (p1 - p0), v0 + a * (v1 - v0)
+
+    def update(self, frame: SensorFrame, dt: float) -> Estimate:
+        c = self.config
+        imu = frame.imu
+        if frame.t < self._t or not self.predict(imu.gyro_b, imu.accel_b, dt):
+            if frame.t >= self._t:
+                self._t = frame.t
+            return self.estimate()
+        self._t = frame.t
+        x = self.x
+        self._hist.append((frame.t, x[P_].copy(), x[V_].copy()))
+        self._hist_t.append(frame.t)
+        blocks = []
+        # drag model on accel x/y
+        if c.drag_c > 0.0:
+            blocks.append((np.array(imu.accel_b[:2]), H_drag(x, c.drag_c), h_drag(x, c.drag_c),
+                           np.eye(2) * c.drag_noise ** 2, self._gates[2], False))
+        # magnetometer heading
+        m = imu.mag_b
+        if m is not None:
+            if finite(m) and 5e-6 < math.sqrt(sum(v * v for v in m)) < 2e-4:
+                roll, pitch, _ = quat_to_euler(x[Q_])
+                psi = _mag_yaw(m, roll, pitch, c.mag_w)
+                Hy = np.zeros((1, N))
+                Hy[0, Q_] = H_yaw(x[Q_])[0, :4]
+                blocks.append((np.array([psi]), Hy, h_yaw(x[Q_]),
+                               np.array([[c.mag_heading_noise ** 2]]), self._gates[1], True))
+            else:
+                self._rejected += 1
+        # barometer
+        b = frame.baro
+        if b is not None:
+            if math.isfinite(b.pressure) and 30000.0 < b.pressure < 120000.0:
+                if self._p_ref is None:
+                    self._p_ref = b.pressure
+                H = np.zeros((1, N))
+                H[0, 2] = -1.0
+                H[0, BB] = 1.0
+                hb = pressure_altitude(b.pressure, self._p_ref) - c.p0[2]
+                blocks.append((np.array([hb]), H,
+                               np.array([-x[2] + x[BB]]), np.array([[c.baro_noise ** 2]]),
+                               self._gates[1], False))
+            else:
+                self._rejected += 1
+        # range finder
+        rs = frame.range
+        if rs is not None and rs.valid:
+            q = x[Q_]
+            r22 = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
+            if math.isfinite(rs.distance) and rs.min_range <= rs.distance <= rs.max_range \
+                    and r22 > 0.75:
+                H = np.zeros((1, N))
+                H[0, 2] = -1.0
+                blocks.append((np.array([rs.distance * r22]), H, np.array([-x[2]]),
+                               np.array([[c.range_noise ** 2]]), self._gates[1], False))
+            else:
+                self._rejected += 1
+        # GPS, delayed
+        gps = frame.gps
+        gps_block = None
+        if gps is not None:
+            if gps.fix and finite(gps.p_w) and finite(gps.v_w) and math.isfinite(gps.t) and \
+                    gps.t > self._last_gps_t:
+                past = self._past(gps.t)
+                if past is not None:
+                    self._last_gps_t = gps.t
+                    sp = max(c.gps_pos_floor, gps.h_acc)
+                    sv = max(c.gps_pos_floor, gps.v_acc)
+                    H = np.zeros((6, N))
+                    H[:, :6] = np.eye(6)
+                    z = np.array([*gps.p_w, *gps.v_w])
+                    R = np.diag([sp * sp, sp * sp, sv * sv] + [c.gps_vel_noise ** 2] * 3)
+                    gps_block = len(blocks)
+                    blocks.append((z, H, np.concatenate(past), R, self._gates[6], False))
+            elif not gps.fix or not (finite(gps.p_w) and finite(gps.v_w)):
+                self._rejected += 1
+        ok = self._fuse(blocks)
+        if gps_block is not None and ok[gps_block]:
+            self._gps_ok_t = frame.t
+        self._good_s = self._good_s + dt if all(ok) else 0.0
+        # Sustained rejection of the motion measurements (drag, GPS) while the vehicle is not
+        # accelerating means the attitude is far off: re-level from accelerometer + magnetometer.
+        motion_bad = any(not k for k, blk in zip(ok, blocks) if blk[0].shape[0] in (2, 6))
+        self._bad_s = self._bad_s + dt if motion_bad else 0.0
+        f = imu.accel_b
+        if self._bad_s > c.realign_s and finite(f) and m is not None and finite(m) and \
+                abs(math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2) - c.gravity) < 0.05 * c.gravity:
+            self._realign(f, m, gps if gps is not None and gps.fix else None)
+            self._bad_s = 0.0
+        return self.estimate()
+
+    def _realign(self, f_b, m_b, gps) -> None:
+        c = self.config
+        x = self.x.copy()
+        x[Q_] = accel_mag_quat(f_b, m_b, c.mag_w, method="triad", gravity=c.gravity)
+        P = self._ekf.P
+        for sl in (Q_, V_, BA):
+            P[sl, :] = 0.0
+            P[:, sl] = 0.0
+        P[Q_, Q_] = np.eye(4) * 0.03 ** 2
+        P[V_, V_] = np.eye(3) * c.p0_vel ** 2
+        P[BA, BA] = np.eye(3) * c.p0_accel_bias ** 2
+        x[BA] = 0.0
+        if gps is not None and finite(gps.v_w):
+            x[V_] = gps.v_w
+        self._ekf.P = P
+        self._set_x(x)
+        self._realigned += 1
+
+    @property
+    def realignments(self) -> int:
+        return self._realigned
+
+    def estimate(self) -> Estimate:
+        x = self.x
+        p = (float(x[0]), float(x[1]), float(x[2]))
+        v = (float(x[3]), float(x[4]), float(x[5]))
+        return Estimate(
+            t=self._t, q_wb=(float(x[6]), float(x[7]), float(x[8]), float(x[9])),
+            omega_b=self._omega, gyro_bias_b=(float(x[10]), float(x[11]), float(x[12])),
+            p_w=p, v_w=v, altitude=-p[2], climb_rate=-v[2],
+            health=EstimatorHealth(converged=self._good_s > 1.0, rejected=self._rejected,
+                                   innovation_ratio=self._ratio))
+
+    @property
+    def accel_bias_b(self):
+        x = self.x
+        return (float(x[13]), float(x[14]), float(x[15]))
+
+    @property
+    def position_sigma(self) -> float:
+        """RMS 1σ of the horizontal position, m."""
+        P = self._ekf.P
+        return math.sqrt(0.5 * (P[0, 0] + P[1, 1]))
+
+
+def _mag_yaw(m_b, roll, pitch, mag_w) -> float:
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    mx, my, mz = m_b
+    y1 = cr * my - sr * mz
+    z1 = sr * my + cr * mz
+    x2 = cp * mx + sp * z1
+    return wrap_pi(math.atan2(mag_w[1], mag_w[0]) - math.atan2(y1, x2))

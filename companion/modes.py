@@ -1,0 +1,205 @@
+"""Flight modes, arming and failsafes: the companion's supervisor, a pure state machine.
+
+Modes and their HEARTBEAT ``custom_mode`` numbers (the console and any ground station decode
+them with this table):
+
+    0 DISARMED   motors stopped
+    1 ATTITUDE   pilot tilt → attitude, pilot thrust
+    2 ALT_HOLD   pilot tilt → attitude, altitude held (pilot z → climb rate)
+    3 VELOCITY   pilot tilt → horizontal velocity, altitude held; needs a position estimate
+    4 POSITION   hold / go to a position; needs a position estimate
+    5 TAKEOFF    climb to the take-off altitude, then ALT_HOLD
+    6 LAND       descend at the landing rate, disarm on touchdown
+
+Arming requires: estimator converged, vehicle link alive, throttle low (pilot z below
+``throttle_low``), battery above ``battery_min_v``. A refused request says why.
+
+Failsafes, each a STATUSTEXT and a mode change:
+- GCS link lost (no MANUAL_CONTROL or HEARTBEAT for ``gcs_timeout_s``): level and hold
+  altitude (ALT_HOLD, pilot input zeroed), then LAND after ``gcs_land_after_s``;
+- vehicle link lost (no sensor frame for ``vehicle_timeout_s``): stop commanding, report;
+- battery below ``battery_land_v`` (after its filter): LAND.
+Emergency stop (force disarm) goes to DISARMED at once, from any state.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+__all__ = ["Mode", "ModeConfig", "Supervisor", "VehicleStatus", "Notice"]
+
+
+class Mode(enum.IntEnum):
+    DISARMED = 0
+    ATTITUDE = 1
+    ALT_HOLD = 2
+    VELOCITY = 3
+    POSITION = 4
+    TAKEOFF = 5
+    LAND = 6
+
+
+NEEDS_POSITION = {Mode.VELOCITY, Mode.POSITION}
+
+
+@dataclass(frozen=True)
+class ModeConfig:
+    gcs_timeout_s: float = 1.0
+    gcs_land_after_s: float = 10.0
+    vehicle_timeout_s: float = 0.5
+    battery_min_v: float = 10.5  # refuse to arm below this (3S: 3.5 V/cell)
+    battery_land_v: float = 9.9  # land below this (3S: 3.3 V/cell)
+    throttle_low: float = 0.15  # pilot z (0..1) must be below this to arm
+    require_estimator: bool = True
+
+
+@dataclass(frozen=True)
+class VehicleStatus:
+    """What the supervisor needs to know each frame."""
+
+    now: float  # s, companion clock
+    last_sensor: float | None  # time the newest sensor frame arrived
+    last_gcs: float | None  # time the newest MANUAL_CONTROL or HEARTBEAT from the GCS arrived
+    estimator_converged: bool
+    has_position: bool
+    battery_v: float | None
+    throttle: float  # pilot z, 0..1
+    landed: bool  # on the ground (altitude estimate near zero and not climbing)
+
+
+@dataclass(frozen=True)
+class Notice:
+    """A STATUSTEXT to send: MAV_SEVERITY number and text (≤ 50 characters)."""
+
+    severity: int
+    text: str
+
+
+EMERGENCY, CRITICAL, WARNING, NOTICE, INFO = 0, 2, 4, 5, 6
+
+
+@dataclass
+class Supervisor:
+    config: ModeConfig = field(default_factory=ModeConfig)
+    mode: Mode = Mode.DISARMED
+    armed_mode: Mode = Mode.ATTITUDE  # the mode arming enters
+    gcs_failsafe: bool = False
+    vehicle_failsafe: bool = False
+    battery_failsafe: bool = False
+    _gcs_lost_at: float | None = None
+    notices: list[Notice] = field(default_factory=list)
+
+    @property
+    def armed(self) -> bool:
+        return self.mode != Mode.DISARMED
+
+    def _say(self, severity: int, text: str) -> None:
+        self.notices.append(Notice(severity, text[:50]))
+
+    def take_notices(self) -> list[Notice]:
+        out, self.notices = self.notices, []
+        return out
+
+    # ------------------------------------------------------------ requests
+
+    def arm(self, status: VehicleStatus) -> tuple[bool, str]:
+        """Arm into ``armed_mode`` if every check passes; the reason when it does not."""
+        if self.armed:
+            return True, "already armed"
+        reason = self._arming_refusal(status)
+        if reason:
+            self._say(WARNING, f"Arming refused: {reason}")
+            return False, reason
+        self.mode = self.armed_mode
+        self._say(INFO, f"Armed in {self.mode.name}")
+        return True, "armed"
+
+    def _arming_refusal(self, s: VehicleStatus) -> str:
+        c = self.config
+        if c.require_estimator and not s.estimator_converged:
+            return "estimator not converged"
+        if s.last_sensor is None or s.now - s.last_sensor > c.vehicle_timeout_s:
+            return "vehicle link down"
+        if s.throttle > c.throttle_low:
+            return "throttle not low"
+        if s.battery_v is not None and s.battery_v < c.battery_min_v:
+            return f"battery {s.battery_v:.1f} V low"
+        if self.armed_mode in NEEDS_POSITION and not s.has_position:
+            return "no position estimate"
+        return ""
+
+    def disarm(self, force: bool = False, landed: bool = True) -> tuple[bool, str]:
+        """Disarm; refused in the air unless forced (the emergency stop always works)."""
+        if not self.armed:
+            return True, "already disarmed"
+        if not force and not landed:
+            self._say(WARNING, "Disarm refused: in the air (use kill)")
+            return False, "in the air"
+        self.mode = Mode.DISARMED
+        self._say(CRITICAL if force else INFO, "EMERGENCY STOP: motors cut" if force else "Disarmed")
+        self._clear_failsafes()
+        return True, "disarmed"
+
+    def set_mode(self, mode: Mode, status: VehicleStatus) -> tuple[bool, str]:
+        if mode == Mode.DISARMED:
+            return self.disarm(landed=status.landed)
+        if mode in NEEDS_POSITION and not status.has_position:
+            self._say(WARNING, f"{mode.name} refused: no position estimate")
+            return False, "no position estimate"
+        if not self.armed:
+            self.armed_mode = mode  # the mode the next arming enters
+            return True, f"{mode.name} on arming"
+        if self.gcs_failsafe and mode not in (Mode.LAND,):
+            return False, "GCS failsafe active"
+        self.mode = mode
+        self._say(INFO, f"Mode {mode.name}")
+        return True, mode.name
+
+    # ------------------------------------------------------------ every frame
+
+    def update(self, s: VehicleStatus) -> Mode:
+        """Run the failsafes; returns the mode in force."""
+        c = self.config
+        vehicle_ok = s.last_sensor is not None and s.now - s.last_sensor <= c.vehicle_timeout_s
+        if not vehicle_ok and not self.vehicle_failsafe and s.last_sensor is not None:
+            self.vehicle_failsafe = True
+            self._say(CRITICAL, "Vehicle link lost: not commanding")
+        elif vehicle_ok and self.vehicle_failsafe:
+            self.vehicle_failsafe = False
+            self._say(NOTICE, "Vehicle link back")
+        if not self.armed:
+            return self.mode
+        self._gcs_check(s)
+        if (s.battery_v is not None and s.battery_v < c.battery_land_v
+                and not self.battery_failsafe):
+            self.battery_failsafe = True
+            self.mode = Mode.LAND
+            self._say(CRITICAL, f"Battery {s.battery_v:.1f} V: landing")
+        if self.mode == Mode.LAND and s.landed:
+            self.mode = Mode.DISARMED
+            self._say(INFO, "Landed: disarmed")
+            self._clear_failsafes()
+        return self.mode
+
+    def _gcs_check(self, s: VehicleStatus) -> None:
+        c = self.config
+        gcs_ok = s.last_gcs is not None and s.now - s.last_gcs <= c.gcs_timeout_s
+        if not gcs_ok and not self.gcs_failsafe:
+            self.gcs_failsafe = True
+            self._gcs_lost_at = s.now
+            if self.mode not in (Mode.LAND, Mode.TAKEOFF):
+                self.mode = Mode.ALT_HOLD
+            self._say(CRITICAL, "GCS link lost: level, hold altitude")
+        elif gcs_ok and self.gcs_failsafe:
+            self.gcs_failsafe = False
+            self._gcs_lost_at = None
+            self._say(NOTICE, "GCS link back")
+        elif (self.gcs_failsafe and self.mode != Mode.LAND and self._gcs_lost_at is not None
+              and s.now - self._gcs_lost_at >= c.gcs_land_after_s):
+            self.mode = Mode.LAND
+            self._say(CRITICAL, "GCS still lost: landing")
+
+    def _clear_failsafes(self) -> None:
+        self.gcs_failsafe = self.battery_failsafe = False
+        self._gcs_lost_at = None

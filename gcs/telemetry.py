@@ -1,0 +1,476 @@
+"""The telemetry model: what the vehicle said, derived quantities and link statistics.
+
+A plain object fed with pymavlink message objects, ``TelemetryModel.update(msg, now)``, where
+``now`` is the receiver's clock in seconds (injected, so tests are deterministic). It knows
+nothing of Textual; the widgets only read it. Each section carries a revision counter
+(``rev["attitude"]`` …) that is bumped when the section changes, so the UI redraws only what
+changed.
+
+Units: SI inside (rad, m, m/s, V, s). MAVLink units converted here, once per message:
+ATTITUDE in rad; LOCAL_POSITION_NED in m (NED, altitude = −z, climb = −vz); SYS_STATUS voltage
+in mV, remaining in %; BATTERY_STATUS voltages in mV per cell; SERVO_OUTPUT_RAW in µs
+(1000–2000 mapped to 0..1); ACTUATOR_OUTPUT_STATUS already 0..1 (tilt servos −1..1).
+
+Link statistics (per the contract in ../shared/DESIGN.md, "The MAVLink contract"):
+
+- loss % from gaps in the 8-bit MAVLink sequence number per (sysid, compid) over a sliding
+  window: ``loss = lost / (lost + received)``, ``lost = Σ ((seq − seq_prev − 1) mod 256)``;
+- rate of each message type in Hz and bytes/s over the same window;
+- round-trip time from a TIMESYNC answer (``tc1 ≠ 0``) to our request: ``rtt = now − ts1``
+  where ``ts1`` is the time (ns, same clock) we put in the request;
+- level ``ok`` / ``amber`` / ``red`` from loss, RTT and silence; "link lost" after
+  ``lost_after_s`` (1 s) of silence.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from mavhil.geometry import quat_to_euler
+
+__all__ = [
+    "DEFAULT_MODES",
+    "LinkHealth",
+    "LinkStats",
+    "LogEntry",
+    "ParamEntry",
+    "TelemetryModel",
+]
+
+#: custom_mode → mode name, the companion's modes (HEARTBEAT.custom_mode).
+DEFAULT_MODES: dict[int, str] = {
+    0: "DISARMED",
+    1: "ATTITUDE",
+    2: "ALT_HOLD",
+    3: "VELOCITY",
+    4: "POSITION",
+    5: "TAKEOFF",
+    6: "LAND",
+}
+
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_TYPE_GCS = 6
+
+# MAV_SEVERITY names for STATUSTEXT.
+_SEVERITY = ["EMERG", "ALERT", "CRIT", "ERROR", "WARN", "NOTICE", "INFO", "DEBUG"]
+# MAV_RESULT names for COMMAND_ACK.
+_RESULT = ["ACCEPTED", "TEMP_REJECTED", "DENIED", "UNSUPPORTED", "FAILED", "IN_PROGRESS",
+           "CANCELLED", "LONG_ONLY", "INT_ONLY", "FRAME_UNSUPPORTED"]
+# A few command names for the log (MAV_CMD ids).
+_COMMANDS = {400: "ARM_DISARM", 176: "DO_SET_MODE", 22: "NAV_TAKEOFF", 21: "NAV_LAND"}
+
+
+@dataclass
+class LogEntry:
+    """One line of the message log (STATUSTEXT or COMMAND_ACK)."""
+
+    t: float
+    severity: int  # MAV_SEVERITY (0 = emergency … 7 = debug); COMMAND_ACK: 6 ok, 3 refused
+    text: str
+
+
+@dataclass
+class ParamEntry:
+    """One parameter as the vehicle reported it (PARAM_VALUE)."""
+
+    name: str
+    value: float
+    type: int  # MAV_PARAM_TYPE
+    index: int
+    count: int
+    requested: float | None = None  # the value we last PARAM_SET, until its echo arrives
+    accepted: bool = False  # the echo of our last PARAM_SET matched it
+    refused: bool = False  # the echo differed from what we set
+    refused_value: float | None = None  # what we asked for when refused
+    t: float = 0.0  # time of the last PARAM_VALUE
+
+
+@dataclass
+class LinkHealth:
+    """A snapshot of link health, ``TelemetryModel.link(now)``."""
+
+    rtt_s: float | None
+    loss_pct: float
+    rates_hz: dict[str, float]
+    bytes_per_s: float
+    signed: bool
+    silence_s: float
+    lost: bool
+    level: str  # "ok" | "amber" | "red"
+    received: int
+
+
+class LinkStats:
+    """Sliding-window link statistics from received messages (sequence gaps, rates, bytes)."""
+
+    def __init__(self, window_s: float = 2.0):
+        self.window_s = window_s
+        self._events: deque[tuple[float, str, int, int]] = deque()  # (t, type, bytes, lost)
+        self._last_seq: dict[tuple[int, int], int] = {}
+        self._n = 0
+        self._lost = 0
+        self._bytes = 0
+        self._per_type: dict[str, int] = {}
+        self.total = 0
+        self.t_first: float | None = None
+        self.t_last: float | None = None
+
+    def add(self, msg: Any, now: float) -> None:
+        """Count one received message at time ``now`` (s)."""
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        seq = msg.get_seq()
+        prev = self._last_seq.get(src)
+        lost = 0 if prev is None else (seq - prev - 1) % 256
+        if lost > 128:  # a duplicate or reordering, not 200 lost packets
+            lost = 0
+        self._last_seq[src] = seq
+        try:
+            nbytes = len(msg.get_msgbuf())
+        except (TypeError, AttributeError):
+            nbytes = 0
+        mtype = msg.get_type()
+        self._events.append((now, mtype, nbytes, lost))
+        self._n += 1
+        self._lost += lost
+        self._bytes += nbytes
+        self._per_type[mtype] = self._per_type.get(mtype, 0) + 1
+        self.total += 1
+        if self.t_first is None:
+            self.t_first = now
+        self.t_last = now
+        self._prune(now)
+
+    def _prune(self, now: float) -> None:
+        t0 = now - self.window_s
+        ev = self._events
+        while ev and ev[0][0] < t0:
+            _, mtype, nbytes, lost = ev.popleft()
+            self._n -= 1
+            self._lost -= lost
+            self._bytes -= nbytes
+            c = self._per_type[mtype] - 1
+            if c:
+                self._per_type[mtype] = c
+            else:
+                del self._per_type[mtype]
+
+    def _span(self, now: float) -> float:
+        if self.t_first is None:
+            return self.window_s
+        return max(min(self.window_s, now - self.t_first), 1e-3)
+
+    def loss_pct(self, now: float) -> float:
+        """Lost / (lost + received) over the window, in %."""
+        self._prune(now)
+        tot = self._n + self._lost
+        return 100.0 * self._lost / tot if tot else 0.0
+
+    def rates_hz(self, now: float) -> dict[str, float]:
+        """Messages per second of each type over the window."""
+        self._prune(now)
+        span = self._span(now)
+        return {k: v / span for k, v in sorted(self._per_type.items())}
+
+    def bytes_per_s(self, now: float) -> float:
+        self._prune(now)
+        return self._bytes / self._span(now)
+
+
+def _ring(window_s: float, rate_hz: float = 60.0) -> deque:
+    return deque(maxlen=int(window_s * rate_hz) + 8)
+
+
+class TelemetryModel:
+    """Everything the vehicle told the console, plus derived link statistics.
+
+    Parameters
+    ----------
+    mode_names : custom_mode → name table (HEARTBEAT.custom_mode); default ``DEFAULT_MODES``.
+    plot_window_s : length of the ring buffers for the plots (s).
+    log_size : number of log lines kept (newest first).
+    lost_after_s : silence after which the link is "lost" (s).
+    vehicle_sysid : only messages from this system update the vehicle state (None = any).
+    """
+
+    def __init__(
+        self,
+        mode_names: Mapping[int, str] | None = None,
+        plot_window_s: float = 30.0,
+        log_size: int = 200,
+        lost_after_s: float = 1.0,
+        vehicle_sysid: int | None = 1,
+        stats_window_s: float = 2.0,
+    ):
+        self.mode_names = dict(DEFAULT_MODES if mode_names is None else mode_names)
+        self.plot_window_s = plot_window_s
+        self.lost_after_s = lost_after_s
+        self.vehicle_sysid = vehicle_sysid
+        self.rev: dict[str, int] = dict.fromkeys(
+            ("attitude", "position", "battery", "state", "motors", "values", "log", "params",
+             "link", "plots"), 0)
+        # attitude (rad), body FRD → NED
+        self.roll = self.pitch = self.yaw = 0.0
+        self.rollspeed = self.pitchspeed = self.yawspeed = 0.0
+        self.q: tuple[float, float, float, float] | None = None
+        self.target_roll: float | None = None
+        self.target_pitch: float | None = None
+        self.target_yaw: float | None = None
+        self.target_thrust: float | None = None
+        self.have_attitude = False
+        # position (m, m/s)
+        self.altitude: float | None = None
+        self.climb: float | None = None
+        self.altitude_target: float | None = None
+        # battery
+        self.voltage: float | None = None
+        self.current: float | None = None
+        self.battery_pct: float | None = None
+        # state
+        self.armed = False
+        self.mode = "—"
+        self.custom_mode: int | None = None
+        self.have_heartbeat = False
+        self.vehicle_type: int | None = None
+        # motors: outputs 0..1 (tilt servos −1..1)
+        self.motors: list[float] = []
+        # NAMED_VALUE_FLOAT name → value
+        self.values: dict[str, float] = {}
+        # message log, newest first
+        self.log: deque[LogEntry] = deque(maxlen=log_size)
+        # parameters by name, in index order when listed
+        self.params: dict[str, ParamEntry] = {}
+        self.param_count: int | None = None
+        # link
+        self.stats = LinkStats(stats_window_s)
+        self.rtt_s: float | None = None
+        self.signed = False
+        self._acked: dict[int, tuple[int, float]] = {}  # command → (result, t)
+        # plots: (t, value) ring buffers
+        self.plots: dict[str, deque] = {
+            k: _ring(plot_window_s)
+            for k in ("roll", "roll_target", "pitch", "pitch_target", "alt", "alt_target")
+        }
+
+    # ------------------------------------------------------------------ feeding
+    def _bump(self, *sections: str) -> None:
+        for s in sections:
+            self.rev[s] += 1
+
+    def update(self, msg: Any, now: float) -> None:
+        """Fold one received pymavlink message into the model; ``now`` in s."""
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            return
+        self.stats.add(msg, now)
+        self.signed = bool(getattr(msg, "_signed", False))
+        self.rev["link"] += 1
+        if self.vehicle_sysid is not None and msg.get_srcSystem() != self.vehicle_sysid:
+            if mtype != "TIMESYNC":
+                return
+        handler = getattr(self, "_on_" + mtype, None)
+        if handler is not None:
+            handler(msg, now)
+
+    def _push_plot(self, key: str, now: float, value: float | None) -> None:
+        if value is None:
+            return
+        ring = self.plots[key]
+        ring.append((now, value))
+        t0 = now - self.plot_window_s
+        while ring and ring[0][0] < t0:
+            ring.popleft()
+
+    def _on_ATTITUDE(self, msg: Any, now: float) -> None:
+        self.roll, self.pitch, self.yaw = msg.roll, msg.pitch, msg.yaw
+        self.rollspeed, self.pitchspeed, self.yawspeed = msg.rollspeed, msg.pitchspeed, msg.yawspeed
+        self._attitude_common(now)
+
+    def _on_ATTITUDE_QUATERNION(self, msg: Any, now: float) -> None:
+        self.q = (msg.q1, msg.q2, msg.q3, msg.q4)
+        self.roll, self.pitch, self.yaw = quat_to_euler(self.q)
+        self.rollspeed, self.pitchspeed, self.yawspeed = msg.rollspeed, msg.pitchspeed, msg.yawspeed
+        self._attitude_common(now)
+
+    def _attitude_common(self, now: float) -> None:
+        self.have_attitude = True
+        self._push_plot("roll", now, self.roll)
+        self._push_plot("pitch", now, self.pitch)
+        self._push_plot("roll_target", now, self.target_roll)
+        self._push_plot("pitch_target", now, self.target_pitch)
+        self._bump("attitude", "plots")
+
+    def _on_ATTITUDE_TARGET(self, msg: Any, now: float) -> None:
+        q = tuple(msg.q)
+        if any(q):
+            self.target_roll, self.target_pitch, self.target_yaw = quat_to_euler(q)
+        self.target_thrust = msg.thrust
+        self._bump("attitude")
+
+    def _on_LOCAL_POSITION_NED(self, msg: Any, now: float) -> None:
+        self.altitude = -msg.z
+        self.climb = -msg.vz
+        self._push_plot("alt", now, self.altitude)
+        self._push_plot("alt_target", now, self.altitude_target)
+        self._bump("position", "plots")
+
+    def _on_POSITION_TARGET_LOCAL_NED(self, msg: Any, now: float) -> None:
+        if not math.isnan(msg.z):
+            self.altitude_target = -msg.z
+            self._bump("position")
+
+    def _on_SYS_STATUS(self, msg: Any, now: float) -> None:
+        if msg.voltage_battery not in (0, 65535):
+            self.voltage = msg.voltage_battery / 1000.0
+        if msg.current_battery >= 0:
+            self.current = msg.current_battery / 100.0
+        if msg.battery_remaining >= 0:
+            self.battery_pct = float(msg.battery_remaining)
+        self._bump("battery")
+
+    def _on_BATTERY_STATUS(self, msg: Any, now: float) -> None:
+        cells = [v for v in msg.voltages if v not in (65535, 0)]
+        if cells:
+            self.voltage = sum(cells) / 1000.0
+        if msg.current_battery >= 0:
+            self.current = msg.current_battery / 100.0
+        if msg.battery_remaining >= 0:
+            self.battery_pct = float(msg.battery_remaining)
+        self._bump("battery")
+
+    def _on_HEARTBEAT(self, msg: Any, now: float) -> None:
+        if msg.type == MAV_TYPE_GCS:
+            return
+        armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+        mode = self.mode_names.get(msg.custom_mode, f"MODE {msg.custom_mode}")
+        if armed != self.armed or mode != self.mode or not self.have_heartbeat:
+            self.armed, self.mode, self.custom_mode = armed, mode, msg.custom_mode
+            self._bump("state")
+        self.have_heartbeat = True
+        self.vehicle_type = msg.type
+
+    def _on_SERVO_OUTPUT_RAW(self, msg: Any, now: float) -> None:
+        raw = [getattr(msg, f"servo{i}_raw", 0) for i in range(1, 17)]
+        n = 0
+        for i, v in enumerate(raw):
+            if v:
+                n = i + 1
+        self.motors = [min(max((v - 1000) / 1000.0, 0.0), 1.0) for v in raw[:n]]
+        self._bump("motors")
+
+    def _on_ACTUATOR_OUTPUT_STATUS(self, msg: Any, now: float) -> None:
+        self.motors = [float(v) for v in msg.actuator[: msg.active]]
+        self._bump("motors")
+
+    def _on_NAMED_VALUE_FLOAT(self, msg: Any, now: float) -> None:
+        name = msg.name.rstrip("\x00") if isinstance(msg.name, str) else msg.name
+        self.values[name] = msg.value
+        if name in ("alt_sp", "alt_tgt", "alt_target"):
+            self.altitude_target = msg.value
+            self._bump("position")
+        self._bump("values")
+
+    def _on_STATUSTEXT(self, msg: Any, now: float) -> None:
+        text = msg.text.rstrip("\x00") if isinstance(msg.text, str) else str(msg.text)
+        self.log.appendleft(LogEntry(now, int(msg.severity), text))
+        self._bump("log")
+
+    def _on_COMMAND_ACK(self, msg: Any, now: float) -> None:
+        self._acked[msg.command] = (msg.result, now)
+        name = _COMMANDS.get(msg.command, str(msg.command))
+        result = _RESULT[msg.result] if 0 <= msg.result < len(_RESULT) else str(msg.result)
+        severity = 6 if msg.result in (0, 5) else 3
+        self.log.appendleft(LogEntry(now, severity, f"ACK {name}: {result}"))
+        self._bump("log")
+
+    def _on_PARAM_VALUE(self, msg: Any, now: float) -> None:
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else str(msg.param_id)
+        entry = self.params.get(name)
+        if entry is None:
+            entry = ParamEntry(name, msg.param_value, msg.param_type, msg.param_index,
+                               msg.param_count)
+            self.params[name] = entry
+        entry.value = msg.param_value
+        entry.type = msg.param_type
+        if msg.param_index != 65535:
+            entry.index = msg.param_index
+        entry.count = msg.param_count
+        entry.t = now
+        self.param_count = msg.param_count
+        if entry.requested is not None:
+            if _same_value(entry.requested, msg.param_value):
+                entry.accepted, entry.refused, entry.refused_value = True, False, None
+            else:
+                entry.accepted, entry.refused = False, True
+                entry.refused_value = entry.requested
+            entry.requested = None
+        self._bump("params")
+
+    def _on_TIMESYNC(self, msg: Any, now: float) -> None:
+        # An answer to our request echoes our ts1 with tc1 set (ns on our clock).
+        if msg.tc1 != 0 and msg.ts1 > 0:
+            rtt = now - msg.ts1 * 1e-9
+            if 0.0 <= rtt < 60.0:
+                self.rtt_s = rtt
+
+    # ------------------------------------------------------------------ the console's own acts
+    def note_param_set(self, name: str, value: float) -> None:
+        """Record that we PARAM_SET ``name`` to ``value``; the echo decides accepted/refused."""
+        entry = self.params.get(name)
+        if entry is None:
+            entry = ParamEntry(name, float("nan"), 9, 65535, self.param_count or 0)
+            self.params[name] = entry
+        entry.requested = float(value)
+        self._bump("params")
+
+    def note_local(self, text: str, now: float, severity: int = 6) -> None:
+        """Add a console-side line to the message log (e.g. "sent EMERGENCY STOP")."""
+        self.log.appendleft(LogEntry(now, severity, text))
+        self._bump("log")
+
+    def acked(self, command: int, since: float = -math.inf) -> int | None:
+        """The MAV_RESULT of the newest COMMAND_ACK for ``command`` received after ``since``."""
+        got = self._acked.get(command)
+        if got is None or got[1] < since:
+            return None
+        return got[0]
+
+    # ------------------------------------------------------------------ derived
+    def link(self, now: float) -> LinkHealth:
+        """Link health at time ``now``: amber if loss > 5 %, RTT > 0.15 s or 0.3 s of silence;
+        red if loss > 20 %, RTT > 0.5 s or silent longer than ``lost_after_s`` (then "lost")."""
+        st = self.stats
+        silence = math.inf if st.t_last is None else max(now - st.t_last, 0.0)
+        lost = silence > self.lost_after_s
+        loss = st.loss_pct(now)
+        rtt = self.rtt_s
+        if lost or loss > 20.0 or (rtt is not None and rtt > 0.5):
+            level = "red"
+        elif loss > 5.0 or silence > 0.3 or (rtt is not None and rtt > 0.15):
+            level = "amber"
+        else:
+            level = "ok"
+        return LinkHealth(
+            rtt_s=rtt,
+            loss_pct=loss,
+            rates_hz=st.rates_hz(now),
+            bytes_per_s=st.bytes_per_s(now),
+            signed=self.signed,
+            silence_s=silence,
+            lost=lost,
+            level=level,
+            received=st.total,
+        )
+
+    def sorted_params(self) -> list[ParamEntry]:
+        """Parameters in index order (unknown index last, then by name)."""
+        return sorted(self.params.values(), key=lambda p: (p.index, p.name))
+
+
+def _same_value(a: float, b: float) -> bool:
+    """PARAM_VALUE travels as float32: compare at float32 precision."""
+    if math.isnan(a) or math.isnan(b):
+        return False
+    return abs(a - b) <= 1e-6 * max(1.0, abs(a), abs(b))

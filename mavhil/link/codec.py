@@ -1,0 +1,199 @@
+"""Socket-free MAVLink 2 encoding and decoding on top of pymavlink's generated ``common`` dialect.
+
+`Codec` turns message objects into wire bytes and wire bytes back into message objects, so the
+plant's radio emulation (which carries bytes between two endpoints in-process) and a socket
+`Link` share one implementation of: sequence numbers, signing (with the receive-side fixes
+described in `mavhil.link.signing`), statistics, and tlog recording. Packing, CRC and parsing
+are pymavlink's; nothing here packs a field or computes a CRC.
+
+Decoding never raises on bad input: a packet whose CRC fails is counted (``stats.crc_errors``)
+and the parser resynchronises on the byte after its start marker, as the C library does, so one
+corrupted byte costs one packet, not the rest of the datagram; stray bytes are counted in
+``stats.junk_bytes``; signing rejections are counted by cause.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Optional
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mavhil.link.signing import (Signing, signature_timestamp, signing_timestamp_now,
+                                 verify_signature)
+from mavhil.link.stats import LinkStats
+from mavhil.link.tlog import TlogWriter
+
+__all__ = ["Codec", "mavlink2"]
+
+_IFLAG_SIGNED = mavlink2.MAVLINK_IFLAG_SIGNED
+_STX2 = mavlink2.PROTOCOL_MARKER_V2
+_NEW_STREAM_SLACK = 6000 * 1000   # one minute in 10 µs units (spec; pymavlink uses the same)
+_MAX_PASSES = 100_000             # hard bound on parser iterations for one decode() call
+
+
+class _Sink:
+    """File-like object given to pymavlink's MAVLink so ``codec.mav.<name>_send(...)`` works."""
+
+    __slots__ = ("codec",)
+
+    def __init__(self, codec: "Codec"):
+        self.codec = codec
+
+    def write(self, buf) -> None:
+        c = self.codec
+        c._after_pack(buf)
+        if c.output is not None:
+            c.output(buf)
+        else:
+            c.pending.extend(buf)
+
+
+class Codec:
+    """MAVLink 2 encoder/decoder for one end of one link.
+
+    source_system, source_component: our ids in every packet we encode.
+    signing: a `Signing` (sign outgoing, verify incoming) or None (no signing; every CRC-valid
+    packet is accepted, signed or not). stats: a `LinkStats` to update (one is created if None;
+    ``detailed=False`` keeps only totals and error counters). clock: seconds (monotonic) for the
+    stats. tlog: a `TlogWriter` recording every packet encoded and every packet accepted.
+    output: where ``mav.<name>_send`` delivers bytes (a callable); if None they collect in
+    ``pending`` (take them with `take_pending`).
+
+    Attributes: ``mav`` — the pymavlink ``MAVLink`` object (``mav.heartbeat_encode(...)`` builds a
+    message, ``mav.heartbeat_send(...)`` encodes and delivers it); ``stats``; ``signing``.
+    """
+
+    def __init__(self, source_system: int, source_component: int, signing: Optional[Signing] = None,
+                 *, stats: Optional[LinkStats] = None, clock: Callable[[], float] = time.monotonic,
+                 tlog: Optional[TlogWriter] = None, output: Optional[Callable[[bytes], None]] = None):
+        if not 0 <= source_system <= 255 or not 0 <= source_component <= 255:
+            raise ValueError("source_system and source_component must be in 0..255")
+        self.clock = clock
+        self.stats = stats if stats is not None else LinkStats(clock=clock)
+        self.tlog = tlog
+        self.output = output
+        self.pending = bytearray()
+        self.mav = mavlink2.MAVLink(_Sink(self), srcSystem=source_system, srcComponent=source_component)
+        # The parser never gets the key: signatures are checked here (see mavhil.link.signing).
+        self._parser = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self._parser.robust_parsing = True
+        self.signing = signing
+        self.stream_timestamps: dict[tuple[int, int, int], int] = {}
+        if signing is not None:
+            s = self.mav.signing
+            s.secret_key = signing.key
+            s.link_id = signing.link_id
+            s.sign_outgoing = signing.sign_outgoing
+            s.timestamp = signing_timestamp_now(signing.wall_clock)
+        self._names = {mid: cls.msgname for mid, cls in mavlink2.mavlink_map.items()}
+
+    # -- encoding ---------------------------------------------------------------------------
+    def encode(self, msg) -> bytes:
+        """Pack `msg` (a pymavlink message object) with our ids and next sequence number, signed
+        if configured; count and record it; return the packet bytes (first byte 0xFD)."""
+        mav = self.mav
+        buf = msg.pack(mav)
+        mav.seq = (mav.seq + 1) & 0xFF
+        self._after_pack(buf)
+        return buf
+
+    def _after_pack(self, buf) -> None:
+        self.stats.on_tx(self._names.get(buf[7] | (buf[8] << 8) | (buf[9] << 16), "UNKNOWN"),
+                         len(buf), self.clock())
+        if self.tlog is not None:
+            self.tlog.write(buf)
+        signing = self.signing
+        if signing is not None:
+            # Keep our timestamp at least the wall clock, so a restarted receiver (whose own
+            # timestamp is the wall clock) still accepts our stream as new (spec: "at most one
+            # minute behind"); pymavlink alone only increments it per packet.
+            now = signing_timestamp_now(signing.wall_clock)
+            if self.mav.signing.timestamp < now:
+                self.mav.signing.timestamp = now
+
+    def take_pending(self) -> bytes:
+        """Bytes produced by ``mav.<name>_send`` since the last call (when no `output` is set)."""
+        out = bytes(self.pending)
+        self.pending.clear()
+        return out
+
+    # -- decoding ---------------------------------------------------------------------------
+    def decode(self, data) -> list:
+        """Feed received bytes (any split: a datagram, part of a TCP stream); return the accepted
+        messages in order. Never raises on bad data; counts it in ``stats``. Partial packets
+        wait in the parser for the next call."""
+        stats = self.stats
+        stats.bytes_in += len(data)
+        p = self._parser
+        out = []
+        now = None
+        m = p.parse_char(data)
+        for _ in range(_MAX_PASSES):
+            if m is None:
+                break
+            mtype = m._type
+            if mtype == "BAD_DATA":
+                reason = m.reason
+                if reason == "Bad prefix":
+                    stats.junk_bytes += len(m.data)
+                else:
+                    if reason.startswith("invalid MAVLink CRC"):
+                        stats.crc_errors += 1
+                    else:
+                        stats.parse_errors += 1
+                    self._resync(bytes(m.data))
+            elif mtype.startswith("UNKNOWN_"):
+                stats.unknown_messages += 1
+            elif self.signing is None or self._accept(m):
+                if now is None:
+                    now = self.clock()
+                stats.on_rx(m, now)
+                if self.tlog is not None:
+                    self.tlog.write(m._msgbuf)
+                out.append(m)
+            m = p.parse_char(b"")
+        return out
+
+    def _resync(self, bad: bytes) -> None:
+        """Put back a rejected packet minus its first byte, so parsing restarts right after the
+        start marker that turned out false (the C library's behaviour)."""
+        p = self._parser
+        rest = bytes(p.buf[p.buf_index:])
+        p.buf = bytearray(bad[1:]) + rest
+        p.buf_index = 0
+        p.expected_length = mavlink2.HEADER_LEN_V1 + 2
+
+    def _accept(self, m) -> bool:
+        """Signing checks for a CRC-valid message `m` (module `mavhil.link.signing`)."""
+        stats = self.stats
+        hdr = m._header
+        buf = m._msgbuf
+        if buf[0] != _STX2 or not (hdr.incompat_flags & _IFLAG_SIGNED):
+            if hdr.msgId in self.signing.allow_unsigned:
+                stats.unsigned_allowed += 1
+                return True
+            stats.unsigned_rejected += 1
+            return False
+        if not verify_signature(self.signing.key, buf):
+            stats.bad_signatures += 1
+            return False
+        ts = signature_timestamp(buf)
+        link_id = buf[-13]
+        key = (link_id, hdr.srcSystem, hdr.srcComponent)
+        last = self.stream_timestamps.get(key)
+        tx = self.mav.signing
+        if last is not None:
+            if ts <= last:
+                stats.replayed += 1
+                return False
+        elif ts + _NEW_STREAM_SLACK < tx.timestamp:
+            stats.stale_streams += 1
+            return False
+        # Only now, with the signature verified, does the timestamp count.
+        self.stream_timestamps[key] = ts
+        if ts > tx.timestamp:
+            tx.timestamp = ts
+        m._signed = True
+        m._link_id = link_id
+        return True

@@ -1,0 +1,141 @@
+"""MAVLink 2 message signing: keys, configuration, and the receiver's checks.
+
+Spec (mavlink.io, "Message Signing"): a signed packet ends with a 13-byte block
+``link_id (1) | timestamp (6, little-endian, units of 10 µs since 2015-01-01 00:00 UTC) |
+signature (6)``, where ``signature = SHA-256(secret_key ‖ header ‖ payload ‖ crc ‖ link_id ‖
+timestamp)[:6]``. A receiver accepts a packet when the signature matches and the timestamp is
+newer than the last one accepted on the same stream (link_id, sysid, compid); a new stream is
+accepted if its timestamp is at most one minute behind the receiver's own.
+
+pymavlink's receive path has two flaws (dialects/v20/common.py, ``MAVLink.check_signature`` and
+``MAVLink.decode``): it stores the packet's timestamp in ``signing.stream_timestamps`` *before*
+comparing the signature, so one forged packet with a far-future timestamp makes every later
+genuine packet "old" (the real peer is locked out); and when a signature fails it still asks
+``allow_unsigned_callback``, so an allow-listed id with a bad signature is admitted. `Codec`
+therefore never gives pymavlink the key for parsing: it verifies each packet itself with
+`verify_signature` (the same hash pymavlink uses), records the stream timestamp only after the
+signature matched, and consults the allow-list only for packets that carry no signature at all.
+Sending uses pymavlink's own signing (``MAVLink.signing``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import stat
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Callable
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mavhil.errors import ConfigError
+
+__all__ = ["Signing", "key_from_passphrase", "load_key_file", "verify_signature",
+           "signature_timestamp", "signing_timestamp_now", "SIGNING_EPOCH_UNIX",
+           "DEFAULT_ALLOW_UNSIGNED"]
+
+SIGNING_EPOCH_UNIX = 1420070400          # 2015-01-01 00:00:00 UTC
+DEFAULT_ALLOW_UNSIGNED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS})
+_SIG_LEN = mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN   # 13
+
+
+def key_from_passphrase(passphrase: str) -> bytes:
+    """32-byte key = SHA-256(passphrase, UTF-8), as MAVProxy's ``signing setup`` does."""
+    if not passphrase:
+        raise ValueError("empty signing passphrase")
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+
+
+def load_key_file(path: str | os.PathLike, *, create: bool = True) -> bytes:
+    """Read a 32-byte key from `path` (64 hex digits, or 32 raw bytes).
+
+    If the file is missing and `create`, a new random key (os.urandom, a cryptographic source —
+    not the simulation's seeded generator) is written as hex with mode 0600. Raises ConfigError
+    naming the file if it holds something else. Warns if the file is readable by others.
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(1024)
+            mode = os.fstat(f.fileno()).st_mode
+    except FileNotFoundError:
+        if not create:
+            raise ConfigError(path, "signing key", "file not found") from None
+        key = os.urandom(32)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        try:
+            os.fchmod(fd, 0o600)
+            os.write(fd, key.hex().encode("ascii") + b"\n")
+        finally:
+            os.close(fd)
+        return key
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
+        warnings.warn(f"{path}: signing key file is accessible by group/others "
+                      f"(mode {stat.S_IMODE(mode):o}); chmod 600 it", stacklevel=2)
+    text = data.strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    if len(data) == 32:
+        return bytes(data)
+    raise ConfigError(path, "signing key", "expected 64 hex digits or 32 raw bytes")
+
+
+def signing_timestamp_now(wall_clock: Callable[[], float] = time.time) -> int:
+    """The signing timestamp for now: 10 µs units since 2015-01-01 00:00 UTC."""
+    return int((wall_clock() - SIGNING_EPOCH_UNIX) * 100_000)
+
+
+def signature_timestamp(msgbuf) -> int:
+    """The 48-bit timestamp of a signed packet (whole packet bytes)."""
+    return int.from_bytes(msgbuf[-12:-6], "little")
+
+
+def verify_signature(key: bytes, msgbuf) -> bool:
+    """True if the signed packet `msgbuf` (whole packet, signature block included) carries the
+    signature SHA-256(key ‖ packet without the 6 signature bytes)[:6] — the spec's, and the hash
+    pymavlink's ``check_signature`` computes."""
+    if len(msgbuf) < _SIG_LEN + 12:
+        return False
+    h = hashlib.sha256(key)
+    h.update(msgbuf[:-6])
+    return h.digest()[:6] == bytes(msgbuf[-6:])
+
+
+@dataclass
+class Signing:
+    """Signing configuration of one link end.
+
+    key: the 32-byte secret. link_id: our outgoing link id (0..255). allow_unsigned: message ids
+    admitted *without* a signature (never with a bad one); default RADIO_STATUS, which SiK radios
+    inject unsigned. sign_outgoing: sign what we send. wall_clock: seconds since the Unix epoch,
+    for our outgoing timestamps (tests pass a fake).
+    """
+
+    key: bytes
+    link_id: int = 0
+    allow_unsigned: frozenset[int] = DEFAULT_ALLOW_UNSIGNED
+    sign_outgoing: bool = True
+    wall_clock: Callable[[], float] = field(default=time.time, repr=False)
+
+    def __post_init__(self):
+        if not isinstance(self.key, (bytes, bytearray)) or len(self.key) != 32:
+            raise ValueError("signing key must be 32 bytes")
+        self.key = bytes(self.key)
+        if not 0 <= self.link_id <= 255:
+            raise ValueError("link_id must be in 0..255")
+        self.allow_unsigned = frozenset(int(i) for i in self.allow_unsigned)
+
+    @classmethod
+    def from_passphrase(cls, passphrase: str, **kw) -> "Signing":
+        """Key = SHA-256(passphrase)."""
+        return cls(key=key_from_passphrase(passphrase), **kw)
+
+    @classmethod
+    def from_key_file(cls, path: str | os.PathLike, *, create: bool = True, **kw) -> "Signing":
+        """Key read from (or, if missing, created in) `path`; see `load_key_file`."""
+        return cls(key=load_key_file(path, create=create), **kw)

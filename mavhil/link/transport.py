@@ -1,0 +1,352 @@
+"""Byte transports under a `Link`: UDP in/out, TCP client/server, serial. Non-blocking, bounded,
+no retries or sleeps; errors opening them become `LinkError` naming the address.
+
+Every transport has ``read() -> list[bytes]`` (what is available now, at most ``max_reads`` chunks;
+for UDP one chunk per datagram, with the sender address in ``last_source``), ``write(buf) -> bool``
+(False: dropped), ``fileno()`` (may change for tcpin: the listening socket until a client connects),
+``close()``, ``connected`` and ``local_address``/``peer_address``.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import socket
+from typing import Optional
+
+from mavhil.errors import LinkError
+from mavhil.link.address import LinkAddress
+
+__all__ = ["Transport", "open_transport"]
+
+_READ_SIZE = 65536
+
+
+def _resolve(addr: LinkAddress) -> tuple[str, int]:
+    try:
+        infos = socket.getaddrinfo(addr.host, addr.port, socket.AF_INET)
+    except socket.gaierror as e:
+        raise LinkError(addr.text, f"cannot resolve host {addr.host!r}: {e.strerror}") from None
+    return infos[0][4][0], addr.port
+
+
+class Transport:
+    kind = ""
+    connected = True
+    local_address: Optional[tuple[str, int]] = None
+    peer_address: Optional[tuple[str, int]] = None
+
+    def __init__(self, addr: LinkAddress, max_reads: int):
+        self.addr = addr
+        self.max_reads = max_reads
+        self.last_source = None
+
+    def fileno(self) -> int:
+        raise NotImplementedError
+
+    def read(self) -> list[bytes]:
+        raise NotImplementedError
+
+    def write(self, buf) -> bool:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def set_peer(self, source) -> None:
+        """The source of a datagram that held a valid packet (udpin replies go there)."""
+
+
+class _Udp(Transport):
+    def __init__(self, addr: LinkAddress, max_reads: int, sock: socket.socket):
+        super().__init__(addr, max_reads)
+        self.sock = sock
+        self.local_address = sock.getsockname()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def read(self) -> list[bytes]:
+        chunks = []
+        sock = self.sock
+        for _ in range(self.max_reads):
+            try:
+                data, src = sock.recvfrom(_READ_SIZE)
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:   # ICMP port unreachable from an earlier send
+                continue
+            chunks.append(data)
+            self.last_source = src
+        return chunks
+
+    def write(self, buf) -> bool:
+        dest = self.peer_address
+        if dest is None:
+            return False
+        try:
+            self.sock.sendto(buf, dest)
+            return True
+        except OSError:     # would block, refused (ICMP), unreachable network: dropped
+            return False
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class UdpIn(_Udp):
+    """Bound to HOST:PORT; replies to whoever last sent a datagram with a valid packet."""
+
+    kind = "udpin"
+
+    def __init__(self, addr: LinkAddress, max_reads: int):
+        host, port = _resolve(addr)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.bind((host, port))
+            sock.setblocking(False)
+        except OSError as e:
+            sock.close()
+            raise LinkError(addr.text, f"cannot bind UDP {host}:{port}: {e.strerror}") from None
+        super().__init__(addr, max_reads, sock)
+
+    @property
+    def connected(self) -> bool:
+        return self.peer_address is not None
+
+    def set_peer(self, source) -> None:
+        self.peer_address = source
+
+
+class UdpOut(_Udp):
+    """Sends to HOST:PORT from an ephemeral port; reads whatever comes back to that port."""
+
+    kind = "udpout"
+
+    def __init__(self, addr: LinkAddress, max_reads: int):
+        dest = _resolve(addr)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            # loopback destinations: bind to loopback, so local_address is the peer's view of us
+            sock.bind(("127.0.0.1" if dest[0].startswith("127.") else "0.0.0.0", 0))
+            sock.setblocking(False)
+        except OSError as e:
+            sock.close()
+            raise LinkError(addr.text, f"cannot open UDP socket: {e.strerror}") from None
+        super().__init__(addr, max_reads, sock)
+        self.peer_address = dest
+
+
+class _Stream(Transport):
+    sock: Optional[socket.socket] = None
+
+    def _read_sock(self) -> list[bytes]:
+        chunks = []
+        for _ in range(self.max_reads):
+            sock = self.sock
+            if sock is None:
+                break
+            try:
+                data = sock.recv(_READ_SIZE)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self._lost()
+                break
+            if not data:
+                self._lost()
+                break
+            chunks.append(data)
+        return chunks
+
+    def write(self, buf) -> bool:
+        sock = self.sock
+        if sock is None:
+            return False
+        try:
+            n = sock.send(buf)
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError:
+            self._lost()
+            return False
+        if n < len(buf):   # kernel buffer full: the tail is lost; the receiver's CRC catches it
+            return False
+        return True
+
+    def _lost(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+        self.peer_address = None
+
+
+def _tune(sock: socket.socket) -> None:
+    sock.setblocking(False)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+
+class TcpClient(_Stream):
+    """Connects once (``connect_timeout_s``); after the server closes, reads return nothing and
+    writes are dropped (``connected`` False). No automatic reconnection."""
+
+    kind = "tcp"
+
+    def __init__(self, addr: LinkAddress, max_reads: int, connect_timeout_s: float):
+        super().__init__(addr, max_reads)
+        dest = _resolve(addr)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.settimeout(connect_timeout_s)
+        try:
+            sock.connect(dest)
+            _tune(sock)
+        except OSError as e:
+            sock.close()
+            why = e.strerror or type(e).__name__
+            raise LinkError(addr.text, f"cannot connect to TCP {dest[0]}:{dest[1]}: {why}") from None
+        self.sock = sock
+        self._fd = sock.fileno()
+        self.local_address = sock.getsockname()
+        self.peer_address = dest
+
+    @property
+    def connected(self) -> bool:
+        return self.sock is not None
+
+    def fileno(self) -> int:
+        return self.sock.fileno() if self.sock is not None else self._fd
+
+    def read(self) -> list[bytes]:
+        return self._read_sock()
+
+    def close(self) -> None:
+        self._lost()
+
+
+class TcpServer(_Stream):
+    """Listens on HOST:PORT and serves one client at a time; a new client is accepted when the
+    previous one has gone."""
+
+    kind = "tcpin"
+
+    def __init__(self, addr: LinkAddress, max_reads: int):
+        super().__init__(addr, max_reads)
+        host, port = _resolve(addr)
+        ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        try:
+            ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            ls.bind((host, port))
+            ls.listen(1)
+            ls.setblocking(False)
+        except OSError as e:
+            ls.close()
+            raise LinkError(addr.text, f"cannot listen on TCP {host}:{port}: {e.strerror}") from None
+        self.listener = ls
+        self.local_address = ls.getsockname()
+        self.sock = None
+
+    @property
+    def connected(self) -> bool:
+        return self.sock is not None
+
+    def fileno(self) -> int:
+        """The client's socket once connected; the listening socket before (readable when a
+        client arrives). Ask again after each `recv`."""
+        return self.sock.fileno() if self.sock is not None else self.listener.fileno()
+
+    def accept(self) -> bool:
+        if self.sock is not None:
+            return True
+        try:
+            sock, peer = self.listener.accept()
+        except (BlockingIOError, InterruptedError):
+            return False
+        _tune(sock)
+        self.sock = sock
+        self.peer_address = peer
+        return True
+
+    def read(self) -> list[bytes]:
+        if self.sock is None and not self.accept():
+            return []
+        return self._read_sock()
+
+    def write(self, buf) -> bool:
+        if self.sock is None:
+            self.accept()
+        return super().write(buf)
+
+    def close(self) -> None:
+        self._lost()
+        self.listener.close()
+
+
+class SerialPort(Transport):
+    """A serial device opened with pyserial (8N1, no flow control, non-blocking fd); reads and
+    writes go straight to the fd. A pty slave works too (its 'baud rate' limits nothing)."""
+
+    kind = "serial"
+
+    def __init__(self, addr: LinkAddress, max_reads: int):
+        super().__init__(addr, max_reads)
+        import serial   # pyserial; imported here so socket-only users do not pay for it
+        if not os.path.exists(addr.device):
+            raise LinkError(addr.text, f"no such serial device {addr.device!r}")
+        try:
+            self.port = serial.Serial(addr.device, addr.baud, timeout=0, write_timeout=0,
+                                      dsrdtr=False, rtscts=False, xonxoff=False)
+        except (serial.SerialException, OSError, ValueError) as e:
+            raise LinkError(addr.text, f"cannot open serial device: {e}") from None
+        self._fd = self.port.fileno()
+        self.peer_address = None
+        self.closed = False
+
+    def fileno(self) -> int:
+        return self._fd
+
+    def read(self) -> list[bytes]:
+        chunks = []
+        for _ in range(self.max_reads):
+            try:
+                data = os.read(self._fd, _READ_SIZE)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as e:
+                if e.errno == errno.EIO:   # pty master closed, USB unplugged
+                    break
+                raise
+            if not data:
+                break
+            chunks.append(data)
+        return chunks
+
+    def write(self, buf) -> bool:
+        try:
+            n = os.write(self._fd, buf)
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError:
+            return False
+        return n == len(buf)
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self.port.close()
+
+
+def open_transport(addr: LinkAddress, *, max_reads: int = 64,
+                   connect_timeout_s: float = 2.0) -> Transport:
+    """Open the transport for a parsed address; raises LinkError naming it on failure."""
+    if addr.kind == "udpin":
+        return UdpIn(addr, max_reads)
+    if addr.kind == "udpout":
+        return UdpOut(addr, max_reads)
+    if addr.kind == "tcp":
+        return TcpClient(addr, max_reads, connect_timeout_s)
+    if addr.kind == "tcpin":
+        return TcpServer(addr, max_reads)
+    if addr.kind == "serial":
+        return SerialPort(addr, max_reads)
+    raise LinkError(addr.text, f"unknown link kind {addr.kind!r}")

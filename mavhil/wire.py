@@ -1,0 +1,166 @@
+"""MAVLink ↔ SI: every message the programs exchange, converted in one place each way.
+
+Inside the code everything is SI (mavhil.measurements); MAVLink units live only here:
+HIGHRES_IMU magnetic field in gauss (1 G = 1e-4 T), pressure in hPa; DISTANCE_SENSOR in cm;
+GPS_RAW_INT position in degE7 and mm, speed in cm/s, course in cdeg; BATTERY_STATUS in mV and
+cA; RAW_RPM in rpm; HIL_STATE_QUATERNION speeds in cm/s and accelerations in mG.
+``time_usec`` is plant time since start in µs; ``time_boot_ms`` the same in ms.
+
+Positions cross the wire as geodetic coordinates about a home point with a flat-earth
+(equirectangular) approximation, good to millimetres over the few hundred metres a test flight
+covers: ``lat = lat0 + north / R``, ``lon = lon0 + east / (R cos lat0)``, ``alt = alt0 − down``.
+
+Motor speeds go as RAW_RPM, one per motor (``index`` = motor number): ESC_STATUS, which
+DESIGN.md names, is not in pymavlink's common dialect.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mavhil.atmosphere import altitude_from_pressure
+from mavhil.measurements import (AttitudeSample, BaroSample, BatterySample, GpsSample,
+                                 ImuSample, RangeSample)
+
+__all__ = [
+    "Home", "usec", "highres_imu", "decode_highres_imu", "attitude_quaternion",
+    "decode_attitude_quaternion", "distance_sensor", "decode_distance_sensor", "gps_raw_int",
+    "decode_gps_raw_int", "battery_status", "decode_battery_status", "raw_rpm",
+    "ARMED_FLAG", "HIGHRES_ACCEL", "HIGHRES_GYRO", "HIGHRES_MAG", "HIGHRES_BARO",
+]
+
+M = mavlink2
+EARTH_RADIUS = 6_378_137.0  # m, WGS-84 equatorial
+GAUSS = 1e-4  # T
+HPA = 100.0  # Pa
+ARMED_FLAG = M.MAV_MODE_FLAG_SAFETY_ARMED
+
+# HIGHRES_IMU fields_updated bits
+HIGHRES_ACCEL = 0b111
+HIGHRES_GYRO = 0b111 << 3
+HIGHRES_MAG = 0b111 << 6
+HIGHRES_BARO = (1 << 9) | (1 << 11) | (1 << 12)  # abs pressure, pressure altitude, temperature
+
+
+@dataclass(frozen=True)
+class Home:
+    lat_deg: float = 47.397742  # a field near Zürich, as PX4's SITL
+    lon_deg: float = 8.545594
+    alt_m: float = 488.0  # AMSL
+
+    def to_geodetic(self, p_w) -> tuple[int, int, int]:
+        """NED metres → (lat degE7, lon degE7, alt mm AMSL)."""
+        lat0 = math.radians(self.lat_deg)
+        lat = self.lat_deg + math.degrees(p_w[0] / EARTH_RADIUS)
+        lon = self.lon_deg + math.degrees(p_w[1] / (EARTH_RADIUS * math.cos(lat0)))
+        return round(lat * 1e7), round(lon * 1e7), round((self.alt_m - p_w[2]) * 1000.0)
+
+    def to_ned(self, lat_e7: int, lon_e7: int, alt_mm: int) -> tuple[float, float, float]:
+        lat0 = math.radians(self.lat_deg)
+        north = math.radians(lat_e7 * 1e-7 - self.lat_deg) * EARTH_RADIUS
+        east = math.radians(lon_e7 * 1e-7 - self.lon_deg) * EARTH_RADIUS * math.cos(lat0)
+        return north, east, self.alt_m - alt_mm * 1e-3
+
+
+def usec(t: float) -> int:
+    return int(round(t * 1e6))
+
+
+def msec(t: float) -> int:
+    return int(round(t * 1e3))
+
+
+# ------------------------------------------------------------------ sensors, plant → companion
+
+def highres_imu(mav: M.MAVLink, imu: ImuSample, baro: BaroSample | None = None):
+    g, a, m = imu.gyro_b, imu.accel_b, imu.mag_b
+    fields = HIGHRES_ACCEL | HIGHRES_GYRO | HIGHRES_MAG
+    pressure = altitude = 0.0
+    temperature = imu.temperature
+    if baro is not None:
+        fields |= HIGHRES_BARO
+        pressure, temperature = baro.pressure / HPA, baro.temperature
+        altitude = altitude_from_pressure(baro.pressure)
+    return mav.highres_imu_encode(
+        usec(imu.t), a[0], a[1], a[2], g[0], g[1], g[2],
+        m[0] / GAUSS, m[1] / GAUSS, m[2] / GAUSS, pressure, 0.0, altitude, temperature, fields)
+
+
+def decode_highres_imu(msg) -> tuple[ImuSample, BaroSample | None]:
+    t = msg.time_usec * 1e-6
+    imu = ImuSample(t, (msg.xgyro, msg.ygyro, msg.zgyro), (msg.xacc, msg.yacc, msg.zacc),
+                    (msg.xmag * GAUSS, msg.ymag * GAUSS, msg.zmag * GAUSS), msg.temperature)
+    baro = None
+    if msg.fields_updated & (1 << 9):
+        baro = BaroSample(t, msg.abs_pressure * HPA, msg.temperature)
+    return imu, baro
+
+
+def attitude_quaternion(mav: M.MAVLink, att: AttitudeSample):
+    q, w = att.q_wb, att.omega_b
+    return mav.attitude_quaternion_encode(msec(att.t), q[0], q[1], q[2], q[3], w[0], w[1], w[2])
+
+
+def decode_attitude_quaternion(msg) -> AttitudeSample:
+    return AttitudeSample(msg.time_boot_ms * 1e-3, (msg.q1, msg.q2, msg.q3, msg.q4),
+                          (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+
+
+def distance_sensor(mav: M.MAVLink, rng: RangeSample):
+    lo, hi = round(rng.min_range * 100), round(rng.max_range * 100)
+    # Out of range is reported as max + 1 cm, as ArduPilot and PX4 drivers do.
+    cm = round(rng.distance * 100) if rng.valid else hi + 1
+    return mav.distance_sensor_encode(
+        msec(rng.t), lo, hi, max(0, min(cm, 65535)), M.MAV_DISTANCE_SENSOR_ULTRASOUND, 0,
+        M.MAV_SENSOR_ROTATION_PITCH_270, 0)
+
+
+def decode_distance_sensor(msg) -> RangeSample:
+    lo, hi, d = msg.min_distance * 0.01, msg.max_distance * 0.01, msg.current_distance * 0.01
+    return RangeSample(msg.time_boot_ms * 1e-3, d, lo <= d <= hi, lo, hi)
+
+
+def gps_raw_int(mav: M.MAVLink, gps: GpsSample, home: Home):
+    lat, lon, alt = home.to_geodetic(gps.p_w)
+    vn, ve = gps.v_w[0], gps.v_w[1]
+    speed = math.hypot(vn, ve)
+    cog = round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100) if speed > 0.05 else 65535
+    fix = M.GPS_FIX_TYPE_3D_FIX if gps.fix else M.GPS_FIX_TYPE_NO_FIX
+    return mav.gps_raw_int_encode(
+        usec(gps.t), fix, lat, lon, alt, round(gps.h_acc * 100), round(gps.v_acc * 100),
+        round(speed * 100), cog, 12 if gps.fix else 0,
+        alt, round(gps.h_acc * 1000), round(gps.v_acc * 1000), 300, 0, 0)
+
+
+def decode_gps_raw_int(msg, home: Home) -> GpsSample:
+    """GPS_RAW_INT carries ground speed and course, not vertical speed: v_w[2] is 0."""
+    fix = msg.fix_type >= M.GPS_FIX_TYPE_3D_FIX
+    p = home.to_ned(msg.lat, msg.lon, msg.alt)
+    speed = msg.vel * 0.01
+    cog = math.radians(msg.cog * 0.01) if msg.cog != 65535 else 0.0
+    h_acc = msg.h_acc * 1e-3 if getattr(msg, "h_acc", 0) else msg.eph * 0.01
+    v_acc = msg.v_acc * 1e-3 if getattr(msg, "v_acc", 0) else msg.epv * 0.01
+    return GpsSample(msg.time_usec * 1e-6, p, (speed * math.cos(cog), speed * math.sin(cog), 0.0),
+                     fix, h_acc, v_acc)
+
+
+def battery_status(mav: M.MAVLink, bat: BatterySample, cells: int):
+    per_cell = round(bat.voltage / cells * 1000)
+    voltages = [per_cell] * cells + [65535] * (10 - cells)
+    return mav.battery_status_encode(
+        0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, voltages,
+        round(bat.current * 100), -1, -1, round(bat.remaining * 100))
+
+
+def decode_battery_status(msg, t: float) -> BatterySample:
+    cells = [v for v in msg.voltages if v != 65535]
+    volts = sum(cells) * 1e-3
+    return BatterySample(t, volts, msg.current_battery * 0.01,
+                         max(0.0, msg.battery_remaining * 0.01))
+
+
+def raw_rpm(mav: M.MAVLink, index: int, omega: float):
+    return mav.raw_rpm_encode(index, omega * 60.0 / (2.0 * math.pi))

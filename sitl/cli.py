@@ -1,0 +1,196 @@
+"""``mavhil sitl``: the plant as a program — physics, sensors, radio emulation, MAVLink endpoint.
+
+Every flag has a key of the same name in the ``--config`` TOML file (dashes → underscores,
+e.g. ``up_latency_ms = 30``); a flag given on the command line wins over the file, the file
+over the defaults. A wrong key or value names the file and the field.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mavhil.errors import ConfigError
+
+IMPAIRMENTS = {  # name → (radio key, unit help, scale to the ChannelConfig unit)
+    "latency-ms": ("latency_s", "one-way latency, ms", 1e-3),
+    "jitter-ms": ("jitter_s", "latency jitter (uniform ±), ms", 1e-3),
+    "loss": ("loss", "packet loss probability, 0..1", 1.0),
+    "burst-ms": ("burst_s", "mean outage length of bursty (Gilbert–Elliott) loss, ms; 0 = "
+                 "independent loss", 1e-3),
+    "baud": ("baud", "radio bandwidth in baud (10 bits per byte); 0 = unlimited", 1.0),
+    "corrupt": ("corrupt", "byte error rate, 0..1 (the receiver's CRC catches it)", 1.0),
+}
+
+DEFAULTS = {
+    "airframe": "quad-1250", "link": "udpout:127.0.0.1:14540", "clock": "realtime",
+    "rate": 50.0, "physics_rate": 1000.0, "seed": 0, "truth": None, "protocol": "mavhil",
+    "tlog": None, "signing_key": None, "command_timeout_s": 0.5, "duration_s": None,
+    "speed": 1.0, "lockstep_timeout_s": 1.0, "sensors": "realistic", "quiet": False,
+}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    S = argparse.SUPPRESS
+    p.add_argument("--config", metavar="FILE", help="TOML file with any of these settings")
+    p.add_argument("--airframe", default=S, metavar="NAME",
+                   help="bundled airframe or TOML file (default quad-1250; see `mavhil airframes`)")
+    p.add_argument("--link", default=S, metavar="ADDR",
+                   help="vehicle link: udpout:H:P, udpin:H:P, tcp:H:P, tcpin:H:P or DEVICE,BAUD "
+                        "(default udpout:127.0.0.1:14540)")
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default=S,
+                   help="realtime: paced by the wall clock; lockstep: each frame waits for its "
+                        "setpoint (default realtime)")
+    p.add_argument("--rate", type=float, default=S, metavar="HZ", help="radio frames per second "
+                   "(default 50)")
+    p.add_argument("--physics-rate", type=float, default=S, metavar="HZ",
+                   help="physics steps per second (default 1000)")
+    for name, (_, text, _) in IMPAIRMENTS.items():
+        kind = int if name == "baud" else float
+        p.add_argument(f"--{name}", type=kind, default=S, help=f"{text}, both directions")
+        p.add_argument(f"--up-{name}", type=kind, default=S, help=f"{text}, plant → companion")
+        p.add_argument(f"--down-{name}", type=kind, default=S, help=f"{text}, companion → plant")
+    p.add_argument("--seed", type=int, default=S, help="seed of every random draw (default 0)")
+    p.add_argument("--truth", default=S, metavar="ADDR",
+                   help="send HIL_STATE_QUATERNION and LOCAL_POSITION_NED truth every frame here, "
+                        "e.g. udpout:127.0.0.1:14570")
+    p.add_argument("--protocol", choices=("mavhil",), default=S,
+                   help="mavhil: HIGHRES_IMU + ATTITUDE_QUATERNION stream (px4-hil: not yet)")
+    p.add_argument("--tlog", default=S, metavar="PATH", help="record the vehicle link here")
+    p.add_argument("--signing-key", default=S, metavar="FILE",
+                   help="MAVLink 2 signing key file (created 0600 if missing)")
+    p.add_argument("--command-timeout-s", type=float, default=S, metavar="S",
+                   help="cut the motors after this long without a valid setpoint (default 0.5)")
+    p.add_argument("--duration-s", type=float, default=S, metavar="S",
+                   help="stop after this much plant time (default: until interrupted)")
+    p.add_argument("--speed", type=float, default=S, help="real-time clock speed factor (default 1)")
+    p.add_argument("--lockstep-timeout-s", type=float, default=S, metavar="S",
+                   help="lockstep: wall time to wait for a frame's setpoint (default 1)")
+    p.add_argument("--sensors", choices=("realistic", "ideal"), default=S,
+                   help="sensor noise model (default realistic)")
+    p.add_argument("--quiet", action="store_true", default=S, help="no summary at the end")
+
+
+def settings(args: argparse.Namespace) -> dict:
+    """Defaults, then the --config file, then the flags given."""
+    merged = dict(DEFAULTS)
+    merged.update({f"{k}_{n.replace('-', '_')}": None for n in IMPAIRMENTS for k in ("up", "down")})
+    merged.update({n.replace("-", "_"): None for n in IMPAIRMENTS})
+    if getattr(args, "config", None):
+        path = Path(args.config)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(str(path), "config", "file not found") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(str(path), "toml", str(exc)) from None
+        for key, value in data.items():
+            if key not in merged:
+                raise ConfigError(str(path), key, "unknown key")
+            merged[key] = value
+    merged.update({k: v for k, v in vars(args).items() if k != "config"})
+    return merged
+
+
+def channel_dict(s: dict, direction: str) -> dict:
+    out = {}
+    for name, (key, _, scale) in IMPAIRMENTS.items():
+        flag = name.replace("-", "_")
+        value = s.get(f"{direction}_{flag}")
+        if value is None:
+            value = s.get(flag)
+        if value is None:
+            continue
+        if name == "baud" and value == 0:
+            value = None
+        out[key] = value if value is None else value * scale
+    return out
+
+
+@dataclass
+class Sitl:
+    """Everything ``mavhil sitl`` runs, built from settings (also used by ``mavhil up``/``fly``)."""
+
+    server: object
+    endpoint: object
+    links: list
+
+    def close(self) -> None:
+        for link in self.links:
+            link.close()
+
+
+def build(s: dict) -> Sitl:
+    from mavhil.airframe import load_airframe
+    from mavhil.link import Signing, open_link
+    from sitl.endpoint import EndpointConfig, PlantEndpoint
+    from sitl.plant import Plant
+    from sitl.radio import ChannelConfig, Radio
+    from sitl.sensors import SensorConfig, SensorSuite
+    from sitl.server import SitlServer
+
+    for key in ("rate", "physics_rate", "speed", "command_timeout_s", "lockstep_timeout_s"):
+        if not (isinstance(s[key], (int, float)) and math.isfinite(s[key]) and s[key] > 0):
+            raise ConfigError("sitl", key, f"must be a positive number, got {s[key]!r}")
+    airframe = load_airframe(s["airframe"])
+    rng = np.random.default_rng(s["seed"])
+    rng_sensors, rng_radio = rng.spawn(2)
+    physics_dt = 1.0 / s["physics_rate"]
+    config = SensorConfig.ideal() if s["sensors"] == "ideal" else SensorConfig()
+    sensors = SensorSuite(airframe, config, rng_sensors, physics_dt)
+    plant = Plant(airframe, physics_rate=s["physics_rate"], sensors=sensors)
+    up = ChannelConfig(**channel_dict(s, "up"))
+    down = ChannelConfig(**channel_dict(s, "down"))
+    radio = Radio(up, down, rng_radio, s["rate"])
+    signing = Signing.from_key_file(s["signing_key"]) if s["signing_key"] else None
+    link = open_link(s["link"], source_system=1, source_component=1, signing=signing,
+                     tlog=s["tlog"], timesync_period_s=None)
+    links = [link]
+    truth = None
+    if s["truth"]:
+        truth = open_link(s["truth"], source_system=1, source_component=1,
+                          timesync_period_s=None, stats=False)
+        links.append(truth)
+    endpoint = PlantEndpoint(plant, radio, link.codec,
+                             EndpointConfig(command_timeout_s=s["command_timeout_s"],
+                                            frame_rate=s["rate"]))
+    server = SitlServer(endpoint, link, truth=truth, clock=s["clock"], speed=s["speed"],
+                        lockstep_timeout_s=s["lockstep_timeout_s"], duration_s=s["duration_s"])
+    return Sitl(server, endpoint, links)
+
+
+def run(args: argparse.Namespace) -> int:
+    s = settings(args)
+    sitl = build(s)
+    try:
+        stats = sitl.server.run()
+    except KeyboardInterrupt:
+        stats = sitl.server.stats
+    finally:
+        sitl.close()
+    if not s["quiet"]:
+        print(summary(sitl, stats), file=sys.stderr)
+    return 0
+
+
+def summary(sitl: Sitl, stats) -> str:
+    ep = sitl.endpoint.stats
+    med, p99, mx = ep.latency_summary()
+    t = sitl.endpoint.t
+    lines = [
+        f"plant time {t:.2f} s in {stats.wall_s:.2f} s wall "
+        f"({t / stats.wall_s if stats.wall_s else math.inf:.1f}× real time), {stats.frames} frames",
+        f"setpoints applied {ep.commands_applied}, refused {ep.commands_refused}, "
+        f"stale {ep.commands_stale}, motor cuts {ep.timeouts}, lockstep timeouts "
+        f"{stats.lockstep_timeouts}",
+        f"loop latency median {med * 1e3:.1f} ms, p99 {p99 * 1e3:.1f} ms, max {mx * 1e3:.1f} ms",
+    ]
+    for kind, when, text in ((k, t_, x) for t_, k, x in sitl.endpoint.plant.events):
+        lines.append(f"event {when:.2f} s {kind}: {text}")
+    return "\n".join(lines)

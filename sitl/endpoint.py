@@ -1,0 +1,307 @@
+"""The plant's MAVLink endpoint: sensor frames out, setpoints in, through the emulated radio.
+
+Pure logic: bytes and plant time in, bytes out; the sockets and the clocks are in sitl/server.py.
+
+Per radio frame k at plant time ``t_k = k T`` (T = 1 / frame rate):
+1. the plant's physics has run up to ``t_k``; the sensors are sampled (``SensorFrame``);
+2. the frame scheduler picks, within the radio's byte budget, which streams go now
+   (HIGHRES_IMU first every frame; the rest at their rates, deferred when the radio is full);
+3. the frame's messages travel as one packet through the up channel (latency, jitter, loss,
+   bandwidth, corruption), and whatever the channel delivers is handed to the I/O side.
+Bytes from the companion enter the down channel when they arrive; once delivered they are
+decoded (a bad CRC is counted and dropped) and a valid setpoint is applied at the physics step
+where it lands, so the loop latency is exactly ``t_applied − t_sample``, measured from the
+``time_usec`` the setpoint carries (the sensor frame it answers, ../shared/DESIGN.md).
+
+Setpoints: HIL_ACTUATOR_CONTROLS (controls[0:n] motor commands in [0, 1]; for a tilting
+airframe controls[n:2n] the tilt servos in [−1, 1]; armed when ``mode`` has
+MAV_MODE_FLAG_SAFETY_ARMED) or SET_ATTITUDE_TARGET (the emulated on-board flight controller,
+sitl/flight_controller.py, closes attitude and rate loops at the physics rate). NaN, infinite or
+out-of-range values are refused, counted and reported in a STATUSTEXT, never applied. With no
+valid setpoint for ``command_timeout_s`` the motors are cut, with a STATUSTEXT.
+
+Lockstep: :meth:`advance_to` stops at the delivery of each frame that carries a HIGHRES_IMU the
+companion has not seen, and returns it; the clock then waits for the setpoint that answers it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from mavhil import wire
+from mavhil.link import Codec, Timesync
+from mavhil.measurements import SensorFrame
+from sitl.flight_controller import AttitudeTarget, OnboardFlightController
+from sitl.plant import Plant
+from sitl.radio import Radio
+from sitl.scheduler import DEFAULT_STREAMS, FrameScheduler, StreamSpec
+from sitl.state import ActuatorCommand
+
+__all__ = ["EndpointConfig", "EndpointStats", "PlantEndpoint", "Delivery"]
+
+M = wire.M
+SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_INFO = 2, 4, 6
+MAV_TYPES = {"quadrotor": M.MAV_TYPE_QUADROTOR, "tricopter": M.MAV_TYPE_TRICOPTER,
+             "hexarotor": M.MAV_TYPE_HEXAROTOR}
+STREAMS: tuple[StreamSpec, ...] = DEFAULT_STREAMS + (StreamSpec("NAMED_VALUE_FLOAT", 8, 2.0),)
+
+
+@dataclass(frozen=True)
+class EndpointConfig:
+    command_timeout_s: float = 0.5
+    home: wire.Home = field(default_factory=wire.Home)
+    frame_rate: float = 50.0
+
+
+@dataclass
+class EndpointStats:
+    frames: int = 0
+    commands_applied: int = 0
+    commands_refused: int = 0
+    commands_stale: int = 0  # answered a frame older than the last one applied
+    decode_errors: int = 0  # packets the codec dropped (CRC, signature)
+    timeouts: int = 0  # times the motors were cut for want of a command
+    latencies: list[float] = field(default_factory=list)  # s, sample → applied, per command
+
+    def latency_summary(self) -> tuple[float, float, float]:
+        """(median, p99, max) loop latency in seconds; NaN before any command."""
+        xs = sorted(self.latencies)
+        if not xs:
+            return (math.nan,) * 3
+        return xs[len(xs) // 2], xs[min(len(xs) - 1, int(0.99 * len(xs)))], xs[-1]
+
+
+@dataclass(frozen=True)
+class Delivery:
+    """Bytes the up channel delivers at plant time ``t``; ``frame_usec`` is the time_usec of a
+    HIGHRES_IMU it carries for the first time (the lockstep clock waits for its answer)."""
+
+    t: float
+    data: bytes
+    frame_usec: int | None
+
+
+class PlantEndpoint:
+    def __init__(self, plant: Plant, radio: Radio, codec: Codec,
+                 config: EndpointConfig | None = None):
+        self.plant, self.radio, self.codec = plant, radio, codec
+        self.config = config or EndpointConfig()
+        self.airframe = frame = plant.airframe
+        self.n = frame.n_rotors
+        self.scheduler = FrameScheduler(STREAMS, self.config.frame_rate, radio.up.config.bytes_per_s)
+        self.fc = OnboardFlightController(frame)
+        self.timesync = Timesync(period_s=None)
+        self.stats = EndpointStats()
+        self.frame_period = 1.0 / self.config.frame_rate
+        self._mav = codec.mav
+        self._scratch = Codec(0, 0)  # reads frames the channel corrupted, to find their IMU
+        self._frame: SensorFrame | None = None
+        self._frame_usec: dict[bytes, int] = {}
+        self._seen_usec = -1
+        self._last_command_t = 0.0
+        self._last_applied_usec = -1
+        self._motors_cut = False
+        self._refusal_said_at = -math.inf
+        self._armed = False
+
+    # ------------------------------------------------------------ time
+
+    @property
+    def t(self) -> float:
+        return self.plant.t
+
+    def advance_to(self, t_end: float, stop_at_frame: bool = False) -> list[Delivery]:
+        """Run physics to ``t_end``, applying down-link deliveries at their steps; returns what
+        the up link delivered. With ``stop_at_frame`` it returns early, at the delivery of an
+        unseen IMU frame (lockstep)."""
+        plant, radio = self.plant, self.radio
+        out: list[Delivery] = []
+        while plant.t < t_end - 1e-9:
+            self._deliver_down(plant.t)
+            if self.fc.active:
+                self._fly_by_wire()
+            self._check_timeout()
+            plant.step()
+            if radio.up.next_due() is not None and radio.up.next_due() <= plant.t + 1e-9:
+                for data in radio.up.receive(plant.t):
+                    out.append(Delivery(plant.t, data, self._anchor(data)))
+                if stop_at_frame and out and out[-1].frame_usec is not None:
+                    break
+        self._deliver_down(plant.t)
+        return out
+
+    def _fly_by_wire(self) -> None:
+        p = self.plant
+        y = p._y
+        motors = self.fc.update((y[6], y[7], y[8], y[9]), (y[10], y[11], y[12]),
+                                p.battery.voltage)
+        p.set_command(ActuatorCommand(motors, (), self._armed))
+
+    # ------------------------------------------------------------ frames out
+
+    def frame(self) -> SensorFrame:
+        """Sample the sensors at a frame boundary and send this frame's messages up."""
+        plant = self.plant
+        truth = plant.truth()
+        sensors = plant.sensors
+        self._frame = sample = sensors.sample(truth) if sensors is not None else \
+            _ideal(truth)
+        self.stats.frames += 1
+        packets = self.scheduler.plan(plant.t, self._encode)
+        if packets:
+            blob = b"".join(p for _, p in packets)
+            if any(name == "HIGHRES_IMU" for name, _ in packets):
+                self._frame_usec[blob] = wire.usec(sample.imu.t)
+            self.radio.up.send(blob, plant.t)
+        return sample
+
+    def _encode(self, name: str) -> bytes:
+        f, mav, enc = self._frame, self._mav, self.codec.encode
+        if name == "HIGHRES_IMU":
+            return enc(wire.highres_imu(mav, f.imu, f.baro))
+        if name == "ATTITUDE_QUATERNION":
+            return enc(wire.attitude_quaternion(mav, f.attitude)) if f.attitude else b""
+        if name == "DISTANCE_SENSOR":
+            return enc(wire.distance_sensor(mav, f.range)) if f.range else b""
+        if name == "GPS_RAW_INT":
+            return enc(wire.gps_raw_int(mav, f.gps, self.config.home)) if f.gps else b""
+        if name == "BATTERY_STATUS":
+            return enc(wire.battery_status(mav, f.battery, self.airframe.battery.cells)) \
+                if f.battery else b""
+        if name == "RAW_RPM":
+            speeds = f.rotor_speeds or ()
+            return b"".join(enc(wire.raw_rpm(mav, i, w)) for i, w in enumerate(speeds))
+        if name == "RADIO_STATUS":
+            s = self.radio.status(self.plant.t)
+            return enc(mav.radio_status_encode(s.rssi, s.remrssi, s.txbuf, s.noise, s.remnoise,
+                                               s.rxerrors, s.fixed))
+        if name == "HEARTBEAT":
+            mode = wire.ARMED_FLAG if self._armed else 0
+            return enc(mav.heartbeat_encode(MAV_TYPES[self.airframe.mav_type],
+                                            M.MAV_AUTOPILOT_GENERIC, mode, 0, M.MAV_STATE_ACTIVE))
+        if name == "NAMED_VALUE_FLOAT":
+            lat = self.stats.latencies
+            value = lat[-1] * 1e3 if lat else float("nan")
+            return enc(mav.named_value_float_encode(wire.msec(self.plant.t), b"loop_ms", value))
+        raise KeyError(name)
+
+    def say(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT for the next frame."""
+        self.scheduler.push(self.codec.encode(
+            self._mav.statustext_encode(severity, text[:50].encode())), priority=0)
+
+    def _anchor(self, data: bytes) -> int | None:
+        usec = self._frame_usec.pop(data, None)
+        if usec is None:  # corrupted or duplicated copy: does it still carry a new IMU?
+            for msg in self._scratch.decode(data):
+                if msg.get_type() == "HIGHRES_IMU":
+                    usec = msg.time_usec
+                    break
+        if usec is None or usec <= self._seen_usec:
+            return None
+        self._seen_usec = usec
+        return usec
+
+    # ------------------------------------------------------------ setpoints in
+
+    def receive(self, data: bytes, now: float) -> None:
+        """Bytes from the companion, arriving at plant time ``now``, enter the down channel."""
+        self.radio.down.send(bytes(data), now)
+
+    def _deliver_down(self, now: float) -> None:
+        due = self.radio.down.next_due()
+        if due is None or due > now + 1e-9:
+            return
+        codec = self.codec
+        for data in self.radio.down.receive(now):
+            before = codec.stats.crc_errors + codec.stats.signature_errors
+            for msg in codec.decode(data):
+                self._handle(msg, now)
+            self.stats.decode_errors += codec.stats.crc_errors + codec.stats.signature_errors \
+                - before
+
+    def _handle(self, msg, now: float) -> None:
+        kind = msg.get_type()
+        if kind == "HIL_ACTUATOR_CONTROLS":
+            self._actuators(msg, now)
+        elif kind == "SET_ATTITUDE_TARGET":
+            self._attitude_target(msg, now)
+        elif kind == "TIMESYNC":
+            reply = self.timesync.handle(msg, int(now * 1e9))
+            if reply is not None:
+                self.scheduler.push(self.codec.encode(reply), priority=1)
+
+    def _actuators(self, msg, now: float) -> None:
+        n = self.n
+        motors = tuple(msg.controls[:n])
+        tilts = tuple(msg.controls[n:2 * n]) if self.airframe.tilting else ()
+        bad = _refusal(motors, 0.0, 1.0, "motor") or _refusal(tilts, -1.0, 1.0, "tilt")
+        if bad or not self._fresh(msg.time_usec):
+            return self._refuse(bad, now) if bad else None
+        self._armed = bool(msg.mode & wire.ARMED_FLAG)
+        self.fc.set_target(None)
+        self.plant.set_command(ActuatorCommand(motors, tilts, self._armed))
+        self._applied(msg.time_usec, now)
+
+    def _attitude_target(self, msg, now: float) -> None:
+        q = tuple(msg.q)
+        rates = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate)
+        bad = _refusal(q + rates, -1e3, 1e3, "attitude") or _refusal((msg.thrust,), 0.0, 1.0,
+                                                                     "thrust")
+        if not bad and not msg.type_mask & 128 and abs(math.sqrt(sum(c * c for c in q)) - 1) > 1e-3:
+            bad = "attitude quaternion not unit"
+        usec = msg.time_boot_ms * 1000
+        if bad or not self._fresh(usec):
+            return self._refuse(bad, now) if bad else None
+        self._armed = True
+        self.fc.set_target(AttitudeTarget(q, rates, msg.thrust, msg.type_mask))
+        self._applied(usec, now)
+
+    def _fresh(self, usec: int) -> bool:
+        if usec < self._last_applied_usec:
+            self.stats.commands_stale += 1
+            return False
+        return True
+
+    def _applied(self, usec: int, now: float) -> None:
+        self._last_applied_usec = usec
+        self._last_command_t = now
+        self.stats.commands_applied += 1
+        if usec > 0 or self.stats.frames:
+            self.stats.latencies.append(now - usec * 1e-6)
+        if self._motors_cut:
+            self._motors_cut = False
+            self.say(SEVERITY_INFO, "Commands back: motors live")
+
+    def _refuse(self, why: str, now: float) -> None:
+        self.stats.commands_refused += 1
+        if now - self._refusal_said_at >= 1.0:  # one STATUSTEXT a second at most
+            self._refusal_said_at = now
+            self.say(SEVERITY_WARNING, f"Setpoint refused: {why}")
+
+    def _check_timeout(self) -> None:
+        now = self.plant.t
+        if (not self._motors_cut and self._armed
+                and now - self._last_command_t > self.config.command_timeout_s):
+            self._motors_cut = True
+            self._armed = False
+            self.stats.timeouts += 1
+            self.fc.set_target(None)
+            self.plant.set_command(ActuatorCommand((0.0,) * self.n, (), False))
+            self.say(SEVERITY_CRITICAL,
+                     f"No setpoint for {self.config.command_timeout_s:g} s: motors cut")
+
+
+def _refusal(values: tuple, lo: float, hi: float, what: str) -> str:
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            return f"{what} {i} is {v}"
+        if v < lo or v > hi:
+            return f"{what} {i} = {v:.3g} outside [{lo:g}, {hi:g}]"
+    return ""
+
+
+def _ideal(truth):
+    from sitl.plant import ideal_frame
+    return ideal_frame(truth)

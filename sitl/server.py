@@ -1,0 +1,175 @@
+"""The plant's I/O edge: the vehicle socket, the truth monitor, and the two clocks.
+
+- real time: frame k is due at ``t0 + k T / speed`` on the monotonic wall clock (no drift from
+  sleeping fixed intervals); the physics of a frame runs when it is due, the lateness of each
+  frame is measured; bytes from the companion enter the radio at the plant time they arrive.
+- lockstep: the plant advances until the radio delivers a frame carrying a new HIGHRES_IMU,
+  writes it, and waits (up to ``lockstep_timeout_s`` of wall time, else the frame counts as
+  lost) for the setpoint that answers it; all emulated delays are plant time, so a flight is
+  deterministic under a seed and runs as fast as the CPU allows.
+
+All loops are bounded by ``duration_s`` of plant time (or run until ``stop()``).
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import time
+from dataclasses import dataclass, field
+
+from mavhil import wire
+from mavhil.link import Codec, Link
+from sitl.endpoint import PlantEndpoint
+
+__all__ = ["ServerStats", "SitlServer"]
+
+
+@dataclass
+class ServerStats:
+    frames: int = 0
+    lockstep_timeouts: int = 0  # frames whose answer did not come within the timeout
+    lateness: list[float] = field(default_factory=list)  # s, real time: frame start − due
+    wall_s: float = 0.0
+
+    def lateness_p99(self) -> float:
+        xs = sorted(self.lateness)
+        return xs[min(len(xs) - 1, int(0.99 * len(xs)))] if xs else math.nan
+
+
+class SitlServer:
+    def __init__(self, endpoint: PlantEndpoint, link: Link, *, truth: Link | None = None,
+                 clock: str = "realtime", speed: float = 1.0, lockstep_timeout_s: float = 1.0,
+                 duration_s: float | None = None):
+        if clock not in ("realtime", "lockstep"):
+            raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
+        if not speed > 0:
+            raise ValueError(f"speed must be > 0, got {speed!r}")
+        self.endpoint, self.link, self.truth = endpoint, link, truth
+        self.clock, self.speed = clock, float(speed)
+        self.lockstep_timeout_s = lockstep_timeout_s
+        self.duration_s = duration_s
+        self.stats = ServerStats()
+        self._peek = Codec(0, 0)
+        self._stopped = False
+
+    def stop(self) -> None:
+        self._stopped = True
+
+    def _done(self) -> bool:
+        d = self.duration_s
+        return self._stopped or (d is not None and self.endpoint.t >= d - 1e-9)
+
+    def run(self) -> ServerStats:
+        start = time.monotonic()
+        try:
+            if self.clock == "lockstep":
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        finally:
+            self.stats.wall_s = time.monotonic() - start
+        return self.stats
+
+    # ------------------------------------------------------------ lockstep
+
+    def _run_lockstep(self) -> None:
+        ep = self.endpoint
+        period = ep.frame_period
+        k = round(ep.t / period)
+        while not self._done():
+            self._frame()
+            k += 1
+            t_next = k * period
+            while ep.t < t_next - 1e-9:
+                deliveries = ep.advance_to(t_next, stop_at_frame=True)
+                for d in deliveries:
+                    self.link.send_bytes(d.data)
+                anchor = deliveries[-1].frame_usec if deliveries else None
+                if not self._read(wait=0.0, answer_usec=anchor) and anchor is not None:
+                    self._await_answer(anchor)
+
+    def _await_answer(self, usec: int) -> None:
+        deadline = time.monotonic() + self.lockstep_timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self.stats.lockstep_timeouts += 1
+                return
+            if self._read(wait=remaining, answer_usec=usec):
+                return
+
+    # ------------------------------------------------------------ real time
+
+    def _run_realtime(self) -> None:
+        ep = self.endpoint
+        period = ep.frame_period
+        t0_wall = time.monotonic() - ep.t / self.speed
+        k = round(ep.t / period)
+        up = ep.radio.up
+        while not self._done():
+            t_frame = k * period
+            while True:  # between frames: deliver up-link bytes, read the companion
+                plant_now = (time.monotonic() - t0_wall) * self.speed
+                for data in up.receive(plant_now):
+                    self.link.send_bytes(data)
+                if plant_now >= t_frame:
+                    break
+                wake = t_frame if up.next_due() is None else min(t_frame, up.next_due())
+                self._read(wait=max(0.0, (wake - plant_now) / self.speed), now=plant_now)
+            self.stats.lateness.append((plant_now - t_frame) / self.speed)
+            for d in ep.advance_to(t_frame):
+                self.link.send_bytes(d.data)
+            self._frame()
+            k += 1
+
+    # ------------------------------------------------------------ both
+
+    def _frame(self) -> None:
+        ep = self.endpoint
+        ep.frame()
+        self.stats.frames += 1
+        if self.truth is not None:
+            self._send_truth()
+
+    def _read(self, wait: float, now: float | None = None, answer_usec: int | None = None) -> bool:
+        """Read what the companion sent; True if it holds the setpoint answering answer_usec."""
+        transport = self.link.transport
+        chunks = transport.read()
+        if not chunks and wait > 0.0:
+            ready, _, _ = select.select([transport.fileno()], [], [], wait)
+            if ready:
+                chunks = transport.read()
+        answered = False
+        t = self.endpoint.t if now is None else now
+        for data in chunks:
+            if transport.kind == "udpin":
+                transport.set_peer(transport.last_source)
+            self.endpoint.receive(data, t)
+            if answer_usec is not None and not answered:
+                answered = self._answers(data, answer_usec)
+        return answered
+
+    def _answers(self, data: bytes, usec: int) -> bool:
+        for msg in self._peek.decode(data):
+            kind = msg.get_type()
+            if kind == "HIL_ACTUATOR_CONTROLS" and msg.time_usec >= usec:
+                return True
+            if kind == "SET_ATTITUDE_TARGET" and msg.time_boot_ms * 1000 >= usec - 999:
+                return True
+        return False
+
+    def _send_truth(self) -> None:
+        tr = self.endpoint.plant.truth()
+        mav = self.truth.mav
+        lat, lon, alt = self.endpoint.config.home.to_geodetic(tr.p_w)
+        f = tr.f_b
+        mg = 1000.0 / 9.80665
+        self.truth.send_many([
+            mav.hil_state_quaternion_encode(
+                wire.usec(tr.t), tr.q_wb, tr.omega_b[0], tr.omega_b[1], tr.omega_b[2],
+                lat, lon, alt, round(tr.v_w[0] * 100), round(tr.v_w[1] * 100),
+                round(tr.v_w[2] * 100), 0, 0, round(f[0] * mg), round(f[1] * mg),
+                round(f[2] * mg)),
+            mav.local_position_ned_encode(wire.msec(tr.t), *tr.p_w, *tr.v_w),
+        ])

@@ -1,0 +1,94 @@
+"""The supervisor: arming checks, emergency stop, failsafes — each a mode change and a notice."""
+
+from dataclasses import replace
+
+import pytest
+
+from companion.modes import Mode, ModeConfig, Supervisor, VehicleStatus
+
+READY = VehicleStatus(now=10.0, last_sensor=9.99, last_gcs=9.95, estimator_converged=True,
+                      has_position=False, battery_v=12.0, throttle=0.0, landed=True)
+
+
+def armed_supervisor(**config) -> Supervisor:
+    sup = Supervisor(ModeConfig(**config))
+    ok, _ = sup.arm(READY)
+    assert ok and sup.mode == Mode.ATTITUDE
+    sup.take_notices()
+    return sup
+
+
+@pytest.mark.parametrize("change, reason", [
+    (dict(estimator_converged=False), "estimator not converged"),
+    (dict(last_sensor=None), "vehicle link down"),
+    (dict(last_sensor=9.0), "vehicle link down"),
+    (dict(throttle=0.5), "throttle not low"),
+    (dict(battery_v=10.0), "battery 10.0 V low"),
+])
+def test_arming_refused_says_why(change, reason):
+    sup = Supervisor()
+    ok, why = sup.arm(replace(READY, **change))
+    assert not ok and why == reason
+    assert sup.mode == Mode.DISARMED
+    [notice] = sup.take_notices()
+    assert reason in notice.text
+
+
+def test_arming_into_velocity_needs_a_position_estimate():
+    sup = Supervisor()
+    ok, why = sup.set_mode(Mode.VELOCITY, READY)
+    assert not ok and "position" in why
+    sup.set_mode(Mode.ALT_HOLD, READY)
+    assert sup.arm(READY)[0] and sup.mode == Mode.ALT_HOLD
+
+
+def test_emergency_stop_in_the_air_always_disarms():
+    sup = armed_supervisor()
+    assert not sup.disarm(force=False, landed=False)[0]
+    assert sup.mode == Mode.ATTITUDE
+    ok, _ = sup.disarm(force=True, landed=False)
+    assert ok and sup.mode == Mode.DISARMED
+    assert any("EMERGENCY" in n.text for n in sup.take_notices())
+
+
+def test_gcs_loss_levels_and_holds_then_lands():
+    sup = armed_supervisor(gcs_timeout_s=1.0, gcs_land_after_s=5.0)
+    flying = replace(READY, landed=False)
+    assert sup.update(replace(flying, now=10.5)) == Mode.ATTITUDE
+    lost = replace(flying, now=11.0, last_sensor=10.99)  # last_gcs 9.95: 1.05 s ago
+    assert sup.update(lost) == Mode.ALT_HOLD and sup.gcs_failsafe
+    assert any("GCS link lost" in n.text for n in sup.take_notices())
+    assert sup.update(replace(lost, now=15.5, last_sensor=15.49)) == Mode.ALT_HOLD
+    assert sup.update(replace(lost, now=16.1, last_sensor=16.09)) == Mode.LAND
+    assert sup.update(replace(lost, now=17.0, last_sensor=16.99, landed=True)) == Mode.DISARMED
+
+
+def test_gcs_back_before_timeout_clears_the_failsafe():
+    sup = armed_supervisor()
+    flying = replace(READY, landed=False)
+    sup.update(replace(flying, now=11.2, last_sensor=11.19))
+    assert sup.gcs_failsafe
+    sup.update(replace(flying, now=11.3, last_sensor=11.29, last_gcs=11.25))
+    assert not sup.gcs_failsafe
+    assert sup.set_mode(Mode.ATTITUDE, flying)[0]
+
+
+def test_vehicle_link_loss_is_reported_once():
+    sup = armed_supervisor()
+    s = replace(READY, now=10.6, last_sensor=10.0, last_gcs=10.59, landed=False)
+    sup.update(s)
+    sup.update(replace(s, now=10.7))
+    texts = [n.text for n in sup.take_notices()]
+    assert texts.count("Vehicle link lost: not commanding") == 1 and sup.vehicle_failsafe
+
+
+def test_low_battery_lands():
+    sup = armed_supervisor(battery_land_v=9.9)
+    s = replace(READY, now=10.0, battery_v=9.8, landed=False)
+    assert sup.update(s) == Mode.LAND
+    assert any("Battery" in n.text for n in sup.take_notices())
+
+
+def test_custom_mode_numbers_are_the_documented_table():
+    assert [m.value for m in Mode] == list(range(7))
+    assert Mode(2).name == "ALT_HOLD"

@@ -1,0 +1,293 @@
+"""The console end to end: Textual's run_test pilot against a loopback pymavlink peer.
+
+The peer plays the vehicle (sysid 1, compid 1) on an ephemeral 127.0.0.1 UDP port; the
+console's worker sends to it with ``udpout``. Every socket and pty is closed by its test.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import time
+
+import pytest
+from gcs_helpers import ManualClock, udp_peer
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from gcs.app import GcsApp, HelpScreen, ParamScreen
+from gcs.link_worker import FORCE_DISARM_MAGIC, LinkWorker
+from gcs.pilot import PilotBoard, PilotConfig, PilotInput
+from gcs.widgets import LinkPanel
+
+SIZE = (120, 40)
+
+
+def screen_text(app) -> str:
+    """What the terminal shows, as plain text."""
+    return "\n".join(strip.text for strip in app.screen._compositor.render_strips())
+
+
+class Peer:
+    """The vehicle side: collects what the console sends and can answer it."""
+
+    def __init__(self):
+        self.conn, self.port = udp_peer()
+        self.got: list = []
+        self.params = {"ATT_KP": 4.5, "ATT_KD": 0.2, "ALT_KP": 1.0}
+        self.refuse: set[str] = set()
+        self.ack_estop = False
+
+    def poll(self) -> None:
+        for _ in range(10000):
+            msg = self.conn.recv_msg()
+            if msg is None:
+                return
+            if msg.get_type() == "BAD_DATA":
+                continue
+            self.got.append(msg)
+            self.answer(msg)
+
+    def answer(self, msg) -> None:
+        mav = self.conn.mav
+        t = msg.get_type()
+        if t == "PARAM_REQUEST_LIST":
+            for i, (k, v) in enumerate(self.params.items()):
+                mav.param_value_send(k.encode(), v, 9, len(self.params), i)
+        elif t == "PARAM_SET":
+            name = msg.param_id
+            if name not in self.refuse:
+                self.params[name] = msg.param_value
+            i = list(self.params).index(name)
+            mav.param_value_send(name.encode(), self.params[name], 9, len(self.params), i)
+        elif t == "COMMAND_LONG" and msg.command == 400 and self.ack_estop:
+            mav.command_ack_send(400, 0)
+        elif t == "TIMESYNC" and msg.tc1 == 0:
+            mav.timesync_send(12345, msg.ts1)
+
+    def of(self, mtype: str) -> list:
+        return [m for m in self.got if m.get_type() == mtype]
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+async def until(pilot, cond, peer: Peer | None = None, loops: int = 300, dt: float = 0.01):
+    """Poll (bounded) until ``cond()`` holds, serving the peer meanwhile."""
+    for _ in range(loops):
+        if peer is not None:
+            peer.poll()
+        if cond():
+            return True
+        await pilot.pause(dt)
+    raise AssertionError("condition not met")
+
+
+@pytest.fixture
+def peer():
+    p = Peer()
+    yield p
+    p.close()
+
+
+def make_app(peer: Peer, clock=time.monotonic, **kw) -> GcsApp:
+    worker = LinkWorker(f"udpout:127.0.0.1:{peer.port}", clock=clock, rate_hz=50.0)
+    pilot = PilotInput(PilotConfig(step=0.1, max_tilt=0.6, slew_per_s=8.0, release_s=0.15))
+    return GcsApp(worker=worker, pilot=pilot, clock=clock, **kw)
+
+
+def last_mc(peer: Peer):
+    mc = peer.of("MANUAL_CONTROL")
+    return (mc[-1].x, mc[-1].y, mc[-1].z, mc[-1].r) if mc else None
+
+
+@pytest.mark.parametrize(
+    "keys,expect",
+    [
+        (("up",), (100, 0)), (("w", "w"), (200, 0)), (("down",), (-100, 0)),
+        (("right",), (0, 100)), (("a", "a", "a"), (0, -300)),
+        (("up",) * 10, (600, 0)),  # clamped at max_tilt 0.6
+    ],
+)
+async def test_keys_become_manual_control(peer, keys, expect):
+    clock = ManualClock()
+    app = make_app(peer, clock)
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: last_mc(peer) == (0, 0, 0, 0), peer)
+        await pilot.press(*keys)
+        clock.advance(0.1)  # within release_s: still held; the slew limit reaches the target
+        await until(pilot, lambda: last_mc(peer) == (*expect, 0, 0), peer)
+        m = peer.of("MANUAL_CONTROL")[-1]
+        assert m.target == 1 and m.get_srcSystem() == 255 and m.get_srcComponent() == 190
+        # released: springs back to centre
+        clock.advance(0.2)
+        await until(pilot, lambda: last_mc(peer) == (0, 0, 0, 0), peer)
+    hb = peer.of("HEARTBEAT")
+    assert hb and hb[0].type == mavutil.mavlink.MAV_TYPE_GCS
+
+
+async def test_rate_limit_yaw_and_thrust_on_the_wire(peer):
+    clock = ManualClock()
+    app = make_app(peer, clock)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press(*("right",) * 6)  # target 0.6
+        clock.advance(0.05)  # slew 8 /s · 0.05 s = 0.4
+        await until(pilot, lambda: last_mc(peer) == (0, 400, 0, 0), peer)
+        await pilot.press("right", "e", "r", "r", "pageup")
+        clock.advance(0.05)
+        await until(pilot, lambda: last_mc(peer) == (0, 600, 150, 200), peer)
+        clock.advance(0.3)  # released: tilt and yaw centre, thrust holds
+        await until(pilot, lambda: last_mc(peer) == (0, 0, 150, 0), peer)
+
+
+async def test_mouse_drag_on_pad(peer):
+    clock = ManualClock()
+    app = make_app(peer, clock)
+    async with app.run_test(size=SIZE) as pilot:
+        pad = app.screen.query_one("#pad")
+        h, w, rx, ry = pad._geometry()
+        # drag to the right rim: full right tilt, clamped to 0.6
+        gx, gy = pad.gutter.top_left  # border + padding
+        await pilot.mouse_down("#pad", offset=(gx + int(2 * rx), gy + int(ry)))
+        clock.advance(0.5)
+        await until(pilot, lambda: last_mc(peer) is not None and last_mc(peer)[1] == 600, peer)
+        assert abs(last_mc(peer)[0]) <= 10
+        await pilot.mouse_up("#pad")
+        clock.advance(0.5)
+        await until(pilot, lambda: last_mc(peer)[:2] == (0, 0), peer)
+
+
+def estops(peer: Peer) -> list:
+    return [m for m in peer.of("COMMAND_LONG")
+            if m.command == 400 and m.param1 == 0 and m.param2 == FORCE_DISARM_MAGIC]
+
+
+@pytest.mark.parametrize("where", ["main", "params", "help"])
+async def test_space_is_emergency_stop_everywhere(peer, where):
+    app = make_app(peer)
+    async with app.run_test(size=SIZE) as pilot:
+        if where == "params":
+            await pilot.press("p")
+            await until(pilot, lambda: isinstance(app.screen, ParamScreen))
+        elif where == "help":
+            await pilot.press("question_mark")
+            await until(pilot, lambda: isinstance(app.screen, HelpScreen))
+        await pilot.press("space")
+        await until(pilot, lambda: len(estops(peer)) >= 3, peer)  # at once, then repeated
+        assert estops(peer)[0].target_system == 1
+        peer.ack_estop = True
+        await until(pilot, lambda: app.worker.estop_acked, peer)
+        n = len(estops(peer))
+        await until(pilot, lambda: len(peer.of("HEARTBEAT")) >= 2, peer, loops=400)
+        assert len(estops(peer)) <= n + 1  # repetition stopped once acknowledged
+        if where != "main":
+            assert not isinstance(app.screen, type(None))
+        assert "EMERGENCY STOP" in "".join(e.text for e in app.telemetry.log)
+
+
+async def test_param_screen_lists_and_sets(peer):
+    peer.refuse = {"ATT_KD"}
+    app = make_app(peer)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("p")
+        await until(pilot, lambda: isinstance(app.screen, ParamScreen))
+        table = app.screen.query_one("#params")
+        await until(pilot, lambda: table.row_count == 3, peer)
+        text = screen_text(app)
+        assert "ATT_KP" in text and "ALT_KP" in text and "4.5" in text
+        # search
+        app.screen.query_one("#search").focus()
+        await pilot.press(*"att_k")
+        await until(pilot, lambda: table.row_count == 2)
+        await pilot.press("enter")  # to the table
+        await pilot.press("enter")  # edit the first row (ATT_KP)
+        edit = app.screen.query_one("#edit")
+        await until(pilot, lambda: edit.has_focus)
+        assert edit.value == "4.5"
+        edit.value = ""
+        await pilot.press(*"5.25", "enter")
+        await until(pilot, lambda: any(m.param_id == "ATT_KP" for m in peer.of("PARAM_SET")),
+                    peer)
+        ps = peer.of("PARAM_SET")[-1]
+        assert ps.param_value == pytest.approx(5.25) and ps.target_system == 1
+        await until(pilot, lambda: "set, echo 5.25 ok" in screen_text(app), peer)
+        assert app.telemetry.params["ATT_KP"].value == pytest.approx(5.25)
+        # a refused value
+        await pilot.press("down", "enter")
+        await until(pilot, lambda: edit.has_focus)
+        edit.value = ""
+        await pilot.press(*"9", "enter")
+        await until(pilot, lambda: "REFUSED" in screen_text(app), peer)
+        assert app.telemetry.params["ATT_KD"].refused
+
+
+async def test_link_panel_shows_loss_and_rtt_from_a_lossy_peer(peer):
+    app = make_app(peer)
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: bool(peer.conn.clients), peer)
+        mav = peer.conn.mav
+        for k in range(150):  # one in three dropped: 33 % loss
+            if k % 3 == 2:
+                mav.seq = (mav.seq + 1) % 256
+            else:
+                mav.attitude_send(k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            if k % 10 == 0:
+                await pilot.pause(0.005)
+                peer.poll()
+        panel = app.screen.query_one(LinkPanel)
+        await until(pilot, lambda: app.telemetry.rtt_s is not None, peer)
+        await until(pilot, lambda: "loss 3" in screen_text(app) and "RTT —" not in
+                    screen_text(app), peer)
+        loss = float(re.search(r"loss (\d+\.\d) %", screen_text(app)).group(1))
+        assert 28.0 <= loss <= 36.0
+        assert re.search(r"RTT \d+\.\d ms", screen_text(app))
+        assert panel.has_class("red")
+
+
+async def test_link_lost_after_one_second_of_silence(peer):
+    clock = ManualClock()
+    app = make_app(peer, clock)
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: bool(peer.conn.clients), peer)
+        peer.conn.mav.heartbeat_send(2, 12, 0, 1, 4)
+        await until(pilot, lambda: app.telemetry.stats.total >= 1, peer)
+        await until(pilot, lambda: "link OK" in screen_text(app))
+        clock.advance(0.9)
+        await until(pilot, lambda: "link AMBER" in screen_text(app))
+        assert "LINK LOST" not in screen_text(app)
+        clock.advance(0.2)
+        await until(pilot, lambda: "LINK LOST" in screen_text(app))
+        assert app.screen.query_one(LinkPanel).has_class("red")
+
+
+async def test_pilot_board_over_a_pty_points_the_command_east(peer):
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    board_conn = mavutil.mavlink_connection(path, baud=57600, source_system=255,
+                                            source_component=190)
+
+    class _Out:
+        def write(self, buf):
+            os.write(master, buf)
+
+    board_tx = mavlink.MAVLink(_Out(), srcSystem=1, srcComponent=1)
+    worker = LinkWorker(f"udpout:127.0.0.1:{peer.port}", pilot_board=board_conn, rate_hz=50.0)
+    board = PilotBoard(full_scale_deg=30.0, timeout_s=0.5)
+    app = GcsApp(worker=worker, pilot=PilotInput(PilotConfig(max_tilt=1.0)), board=board)
+    expect_y = round(1000 * math.sin(math.radians(10)) / math.sin(math.radians(30)))
+    try:
+        async with app.run_test(size=SIZE) as pilot:
+            def tilted() -> bool:
+                # facing east, nose down 10°: tilted 10° towards the east
+                board_tx.attitude_send(0, 0.0, math.radians(-10), math.radians(90), 0, 0, 0)
+                mc = last_mc(peer)
+                return mc is not None and abs(mc[1] - expect_y) <= 2 and abs(mc[0]) <= 2
+
+            await until(pilot, tilted, peer, loops=500)
+            # the stream stops: the command centres and the console warns
+            await until(pilot, lambda: last_mc(peer)[:2] == (0, 0), peer, loops=300)
+            await until(pilot, lambda: "BOARD LOST" in screen_text(app))
+    finally:
+        os.close(master)
+        os.close(slave)

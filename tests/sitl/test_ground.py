@@ -1,0 +1,100 @@
+"""Ground contact: rest without jitter, take-off, landing, levelling, crash events."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from scipy.spatial.transform import Rotation
+
+import mavhil  # noqa: F401
+from mavhil.airframe import G, load_airframe
+from sitl.ground import level
+from sitl.plant import InitialState, Plant
+from sitl.state import ActuatorCommand
+
+
+@pytest.fixture
+def af():
+    return load_airframe("quad-1250")
+
+
+def thrust_command(af, plant, fraction_of_weight):
+    omega = math.sqrt(fraction_of_weight * af.mass * G / (af.n_rotors * af.k_T))
+    u = af.motor.command(omega, plant.battery.voltage, af.battery.nominal_v)
+    return ActuatorCommand((u,) * af.n_rotors)
+
+
+def test_rests_on_the_ground_without_jitter(af):
+    plant = Plant(af)
+    plant.set_command(thrust_command(af, plant, 0.8))  # spinning, below weight
+    for _ in range(2000):
+        plant.step()
+        tr = plant.truth()
+        assert tr.on_ground
+        assert tr.p_w == (0.0, 0.0, 0.0) and tr.v_w == (0.0, 0.0, 0.0)
+        assert tr.omega_b == (0.0, 0.0, 0.0) and tr.q_wb == (1.0, 0.0, 0.0, 0.0)
+        assert tr.f_b == (0.0, 0.0, -G)
+    assert plant.events == []
+    assert max(plant.truth().rotor_speeds) > 0.5 * af.hover_omega()
+
+
+def test_takes_off_when_thrust_exceeds_weight(af):
+    plant = Plant(af)
+    plant.set_command(thrust_command(af, plant, 1.3))
+    plant.advance(1.5)
+    tr = plant.truth()
+    assert not tr.on_ground and tr.p_w[2] < -0.1 and tr.v_w[2] < 0.0
+    kinds = [k for _, k, _ in plant.events]
+    assert kinds == ["takeoff"]
+    t_takeoff = plant.events[0][0]
+    assert 0.0 < t_takeoff < 0.5
+
+
+def test_lands_gently_and_comes_to_rest_level(af):
+    q = tuple(Rotation.from_euler("ZYX", [0.7, 0.1, -0.15]).as_quat(scalar_first=True))
+    plant = Plant(af, initial=InitialState(p_w=(3.0, 4.0, -0.15), v_w=(1.0, 0.0, 0.0), q_wb=q,
+                                           omega_b=(0.2, 0.1, 0.0), rotor_speeds=(0.0,) * 4))
+    plant.advance(1.0)
+    tr = plant.truth()
+    assert [k for _, k, _ in plant.events] == ["landing"]
+    assert tr.on_ground and tr.p_w[2] == 0.0 and tr.v_w == (0.0, 0.0, 0.0)
+    assert tr.omega_b == (0.0, 0.0, 0.0)
+    yaw, pitch, roll = Rotation.from_quat(tr.q_wb, scalar_first=True).as_euler("ZYX")
+    assert abs(pitch) < 1e-12 and abs(roll) < 1e-12
+    assert yaw == pytest.approx(0.7, abs=0.05)  # heading kept
+    assert tr.p_w[0] > 3.0  # slid a little before touching down, then stopped
+    x = tr.p_w[0]
+    plant.advance(0.5)
+    assert plant.truth().p_w[0] == x
+
+
+def test_hard_touchdown_is_a_crash(af):
+    plant = Plant(af, initial=InitialState(p_w=(0.0, 0.0, -5.0), rotor_speeds=(0.0,) * 4))
+    plant.advance(2.0)
+    events = plant.events
+    assert [k for _, k, _ in events] == ["crash"]
+    t, _, text = events[0]
+    assert math.sqrt(2 * 5.0 / G) < t < math.sqrt(2 * 5.0 / G) + 0.05  # drag slows it a bit
+    assert "m/s" in text and plant.ground.crashed
+    assert plant.truth().on_ground
+
+
+def test_fly_up_land_take_off_again(af):
+    plant = Plant(af)
+    plant.set_command(thrust_command(af, plant, 1.3))
+    plant.advance(1.0)
+    plant.set_command(thrust_command(af, plant, 0.9))  # sink slowly
+    for _ in range(100):
+        plant.advance(0.1)
+        if plant.on_ground:
+            break
+    plant.set_command(thrust_command(af, plant, 1.3))
+    plant.advance(1.0)
+    assert [k for _, k, _ in plant.events] == ["takeoff", "landing", "takeoff"]
+
+
+def test_level_keeps_yaw():
+    q = tuple(Rotation.from_euler("ZYX", [-2.0, 0.4, 0.3]).as_quat(scalar_first=True))
+    yaw, pitch, roll = Rotation.from_quat(level(q), scalar_first=True).as_euler("ZYX")
+    assert yaw == pytest.approx(-2.0) and abs(pitch) < 1e-12 and abs(roll) < 1e-12

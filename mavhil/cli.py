@@ -18,6 +18,8 @@ __all__ = ["main", "SUBCOMMANDS"]
 # name → (module, one-line help). Only subcommands that work are listed here.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sitl": ("sitl.cli", "the plant: physics, sensors, radio emulation, MAVLink endpoint"),
+    "companion": ("companion.cli", "the brain: estimation, control, allocation, modes, failsafes"),
+    "gcs": ("gcs.cli", "the pilot console (Textual): fly by tilt, telemetry, parameters"),
     "airframes": ("mavhil.airframes_cli", "list the bundled airframes and their key figures"),
 }
 

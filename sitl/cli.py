@@ -19,14 +19,16 @@ import numpy as np
 from mavhil.errors import ConfigError
 
 IMPAIRMENTS = {  # name → (radio key, unit help, scale to the ChannelConfig unit)
-    "latency-ms": ("latency_s", "one-way latency, ms", 1e-3),
-    "jitter-ms": ("jitter_s", "latency jitter (uniform ±), ms", 1e-3),
+    "latency-ms": ("latency_s", "fixed one-way latency in ms", 1e-3),
+    "jitter-ms": ("jitter_s", "jitter in ms: extra latency drawn uniformly from [0, MS]", 1e-3),
     "loss": ("loss", "packet loss probability, 0..1", 1.0),
-    "burst-ms": ("burst_s", "mean outage length of bursty (Gilbert–Elliott) loss, ms; 0 = "
+    "burst-ms": ("burst_s", "mean outage length of bursty (Gilbert–Elliott) loss in ms; 0 = "
                  "independent loss", 1e-3),
-    "baud": ("baud", "radio bandwidth in baud (10 bits per byte); 0 = unlimited", 1.0),
-    "corrupt": ("corrupt", "byte error rate, 0..1 (the receiver's CRC catches it)", 1.0),
+    "baud": ("baud", "radio bandwidth in baud (bit/s, 10 bits per byte); 0 = unlimited", 1.0),
+    "corrupt": ("corrupt", "byte error probability, 0..1 (the receiver's CRC catches it)", 1.0),
 }
+METAVARS = {"latency-ms": "MS", "jitter-ms": "MS", "loss": "P", "burst-ms": "MS",
+            "baud": "BAUD", "corrupt": "P"}
 
 DEFAULTS = {
     "airframe": "quad-1250", "link": "udpout:127.0.0.1:14540", "clock": "realtime",
@@ -38,7 +40,9 @@ DEFAULTS = {
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     S = argparse.SUPPRESS
-    p.add_argument("--config", metavar="FILE", help="TOML file with any of these settings")
+    p.add_argument("--config", metavar="FILE", default=S,
+                   help="TOML file with any of these settings (keys as the flags, dashes → "
+                        "underscores, e.g. up_latency_ms = 30); flags win over the file")
     p.add_argument("--airframe", default=S, metavar="NAME",
                    help="bundled airframe or TOML file (default quad-1250; see `mavhil airframes`)")
     p.add_argument("--link", default=S, metavar="ADDR",
@@ -53,10 +57,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="physics steps per second (default 1000)")
     for name, (_, text, _) in IMPAIRMENTS.items():
         kind = int if name == "baud" else float
-        p.add_argument(f"--{name}", type=kind, default=S, help=f"{text}, both directions")
-        p.add_argument(f"--up-{name}", type=kind, default=S, help=f"{text}, plant → companion")
-        p.add_argument(f"--down-{name}", type=kind, default=S, help=f"{text}, companion → plant")
-    p.add_argument("--seed", type=int, default=S, help="seed of every random draw (default 0)")
+        mv = METAVARS[name]
+        p.add_argument(f"--{name}", type=kind, default=S, metavar=mv,
+                       help=f"{text}, both directions (default 0)")
+        p.add_argument(f"--up-{name}", type=kind, default=S, metavar=mv,
+                       help=f"{text}, plant → companion only")
+        p.add_argument(f"--down-{name}", type=kind, default=S, metavar=mv,
+                       help=f"{text}, companion → plant only")
+    p.add_argument("--seed", type=int, default=S, metavar="N",
+                   help="seed of every random draw (default 0)")
     p.add_argument("--truth", default=S, metavar="ADDR",
                    help="send HIL_STATE_QUATERNION and LOCAL_POSITION_NED truth every frame here, "
                         "e.g. udpout:127.0.0.1:14570")
@@ -66,19 +75,70 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signing-key", default=S, metavar="FILE",
                    help="MAVLink 2 signing key file (created 0600 if missing)")
     p.add_argument("--command-timeout-s", type=float, default=S, metavar="S",
-                   help="cut the motors after this long without a valid setpoint (default 0.5)")
+                   help="cut the motors after this many seconds without a valid setpoint "
+                        "(default 0.5)")
     p.add_argument("--duration-s", type=float, default=S, metavar="S",
-                   help="stop after this much plant time (default: until interrupted)")
-    p.add_argument("--speed", type=float, default=S, help="real-time clock speed factor (default 1)")
+                   help="stop after this many seconds of plant time (default: until "
+                        "interrupted)")
+    p.add_argument("--speed", type=float, default=S, metavar="X",
+                   help="real-time clock: plant seconds per wall second (default 1)")
     p.add_argument("--lockstep-timeout-s", type=float, default=S, metavar="S",
-                   help="lockstep: wall time to wait for a frame's setpoint (default 1)")
+                   help="lockstep: seconds of wall time to wait for a frame's setpoint, then "
+                        "count it lost (default 1)")
     p.add_argument("--sensors", choices=("realistic", "ideal"), default=S,
                    help="sensor noise model (default realistic)")
     p.add_argument("--quiet", action="store_true", default=S, help="no summary at the end")
 
 
+_TEXT = ("airframe", "link", "truth", "tlog", "signing_key")
+_CHOICES = {"clock": ("realtime", "lockstep"), "protocol": ("mavhil",),
+            "sensors": ("realistic", "ideal")}
+_POSITIVE = ("rate", "physics_rate", "speed", "command_timeout_s", "lockstep_timeout_s",
+             "duration_s")
+
+
+def _check(source: str, key: str, value) -> None:
+    """Raise ConfigError(source, key, …) unless ``value`` is valid for setting ``key``."""
+    def bad(problem: str) -> ConfigError:
+        return ConfigError(source, key, f"{problem}, got {value!r}")
+
+    def number() -> bool:
+        return not isinstance(value, bool) and isinstance(value, (int, float)) \
+            and math.isfinite(value)
+
+    base = key[3:] if key.startswith("up_") else key[5:] if key.startswith("down_") else key
+    if value is None and (key in ("truth", "tlog", "signing_key", "duration_s")
+                          or base.replace("_", "-") in IMPAIRMENTS):
+        return
+    if key in _TEXT:
+        if not isinstance(value, str) or not value:
+            raise bad("must be a non-empty string")
+    elif key in _CHOICES:
+        if value not in _CHOICES[key]:
+            raise bad(f"must be one of {', '.join(_CHOICES[key])}")
+    elif key in _POSITIVE:
+        if not number() or value <= 0:
+            raise bad("must be a positive number")
+    elif key == "seed":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise bad("must be a non-negative integer")
+    elif key == "quiet":
+        if not isinstance(value, bool):
+            raise bad("must be true or false")
+    elif base == "baud":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise bad("must be a whole number of baud ≥ 0 (0 = unlimited)")
+    elif base in ("loss", "corrupt"):
+        if not number() or not 0.0 <= value <= 1.0:
+            raise bad("must be a probability in [0, 1]")
+    elif base in ("latency_ms", "jitter_ms", "burst_ms"):
+        if not number() or value < 0:
+            raise bad("must be a number of ms ≥ 0")
+
+
 def settings(args: argparse.Namespace) -> dict:
-    """Defaults, then the --config file, then the flags given."""
+    """Defaults, then the --config file, then the flags given; every value checked, a bad one
+    raising ConfigError naming the file and key (or the flag) it came from."""
     merged = dict(DEFAULTS)
     merged.update({f"{k}_{n.replace('-', '_')}": None for n in IMPAIRMENTS for k in ("up", "down")})
     merged.update({n.replace("-", "_"): None for n in IMPAIRMENTS})
@@ -88,13 +148,21 @@ def settings(args: argparse.Namespace) -> dict:
             data = tomllib.loads(path.read_text())
         except FileNotFoundError:
             raise ConfigError(str(path), "config", "file not found") from None
+        except OSError as exc:
+            raise ConfigError(str(path), "config", exc.strerror or str(exc)) from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(str(path), "toml", str(exc)) from None
         for key, value in data.items():
-            if key not in merged:
-                raise ConfigError(str(path), key, "unknown key")
+            if key not in merged or key == "config":
+                raise ConfigError(str(path), key,
+                                  f"unknown key (known: {', '.join(sorted(merged))})")
+            _check(str(path), key, value)
             merged[key] = value
-    merged.update({k: v for k, v in vars(args).items() if k != "config"})
+    for key, value in vars(args).items():
+        if key == "config":
+            continue
+        _check("--" + key.replace("_", "-"), key, value)
+        merged[key] = value
     return merged
 
 

@@ -32,7 +32,9 @@ from dataclasses import dataclass, field
 from mavhil import wire
 from mavhil.link import Codec, Timesync
 from mavhil.measurements import SensorFrame
-from sitl.flight_controller import AttitudeTarget, OnboardFlightController
+from sitl.flight_controller import (IGNORE_ATTITUDE, IGNORE_PITCH_RATE, IGNORE_ROLL_RATE,
+                                     IGNORE_THRUST, IGNORE_YAW_RATE, AttitudeTarget,
+                                     OnboardFlightController)
 from sitl.plant import Plant
 from sitl.radio import Radio
 from sitl.scheduler import DEFAULT_STREAMS, FrameScheduler, StreamSpec
@@ -115,20 +117,27 @@ class PlantEndpoint:
         """Run physics to ``t_end``, applying down-link deliveries at their steps; returns what
         the up link delivered. With ``stop_at_frame`` it returns early, at the delivery of an
         unseen IMU frame (lockstep)."""
-        plant, radio = self.plant, self.radio
+        plant, up = self.plant, self.radio.up
         out: list[Delivery] = []
-        while plant.t < t_end - 1e-9:
+        while True:
+            # what is due at the current step's time first (a zero-latency frame is
+            # delivered at the time it was sent, not one physics step later)
             self._deliver_down(plant.t)
+            due = up.next_due()
+            if due is not None and due <= plant.t + 1e-9:
+                new_frame = False
+                for data in up.receive(plant.t):
+                    d = Delivery(plant.t, data, self._anchor(data))
+                    out.append(d)
+                    new_frame = new_frame or d.frame_usec is not None
+                if stop_at_frame and new_frame:
+                    break
+            if plant.t >= t_end - 1e-9:
+                break
             if self.fc.active:
                 self._fly_by_wire()
             self._check_timeout()
             plant.step()
-            if radio.up.next_due() is not None and radio.up.next_due() <= plant.t + 1e-9:
-                for data in radio.up.receive(plant.t):
-                    out.append(Delivery(plant.t, data, self._anchor(data)))
-                if stop_at_frame and out and out[-1].frame_usec is not None:
-                    break
-        self._deliver_down(plant.t)
         return out
 
     def _fly_by_wire(self) -> None:
@@ -193,6 +202,9 @@ class PlantEndpoint:
 
     def _anchor(self, data: bytes) -> int | None:
         usec = self._frame_usec.pop(data, None)
+        if len(self._frame_usec) > 64:  # frames the radio lost: forget those already passed
+            self._frame_usec = {k: v for k, v in self._frame_usec.items()
+                                if v > self._seen_usec}
         if usec is None:  # corrupted or duplicated copy: does it still carry a new IMU?
             for msg in self._scratch.decode(data):
                 if msg.get_type() == "HIGHRES_IMU":
@@ -245,17 +257,32 @@ class PlantEndpoint:
         self._applied(msg.time_usec, now)
 
     def _attitude_target(self, msg, now: float) -> None:
+        """SET_ATTITUDE_TARGET: only the fields the type_mask does not ignore are checked and
+        used; an ignored thrust keeps the previous target's (0 before any), as an autopilot
+        holds its last throttle; ignored rates are 0 (no feed-forward)."""
+        mask = msg.type_mask
         q = tuple(msg.q)
-        rates = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate)
-        bad = _refusal(q + rates, -1e3, 1e3, "attitude") or _refusal((msg.thrust,), 0.0, 1.0,
-                                                                     "thrust")
-        if not bad and not msg.type_mask & 128 and abs(math.sqrt(sum(c * c for c in q)) - 1) > 1e-3:
-            bad = "attitude quaternion not unit"
+        rates = tuple(0.0 if mask & bit else r for bit, r in
+                      ((IGNORE_ROLL_RATE, msg.body_roll_rate),
+                       (IGNORE_PITCH_RATE, msg.body_pitch_rate),
+                       (IGNORE_YAW_RATE, msg.body_yaw_rate)))
+        bad = _refusal(rates, -1e3, 1e3, "body rate")
+        if not bad and not mask & IGNORE_ATTITUDE:
+            bad = _refusal(q, -1.0 - 1e-3, 1.0 + 1e-3, "quaternion")
+            if not bad and abs(math.sqrt(sum(c * c for c in q)) - 1.0) > 1e-3:
+                bad = "attitude quaternion not unit"
+        if mask & IGNORE_THRUST:
+            previous = self.fc.target
+            thrust = previous.thrust if previous is not None else 0.0
+        else:
+            thrust = msg.thrust
+            bad = bad or _refusal((thrust,), 0.0, 1.0, "thrust")
         usec = msg.time_boot_ms * 1000
         if bad or not self._fresh(usec):
             return self._refuse(bad, now) if bad else None
         self._armed = True
-        self.fc.set_target(AttitudeTarget(q, rates, msg.thrust, msg.type_mask))
+        self.fc.set_target(AttitudeTarget(q if not mask & IGNORE_ATTITUDE else (1.0, 0.0, 0.0, 0.0),
+                                          rates, thrust, mask & ~IGNORE_THRUST))
         self._applied(usec, now)
 
     def _fresh(self, usec: int) -> bool:

@@ -62,6 +62,11 @@ class OnboardFlightController:
         self._target = target
 
     @property
+    def target(self) -> AttitudeTarget | None:
+        """The target being flown, None when idle."""
+        return self._target
+
+    @property
     def active(self) -> bool:
         return self._target is not None
 

@@ -50,8 +50,11 @@ class SitlServer:
         self.lockstep_timeout_s = lockstep_timeout_s
         self.duration_s = duration_s
         self.stats = ServerStats()
-        self._peek = Codec(0, 0)
+        # looks ahead at what the companion sent, to know when a lockstep frame is answered;
+        # with signing it checks signatures too, so only an authentic setpoint releases a frame
+        self._peek = Codec(0, 0, link.codec.signing)
         self._stopped = False
+        self._t0_wall: float | None = None  # real time: wall time of plant time 0
 
     def stop(self) -> None:
         self._stopped = True
@@ -104,7 +107,7 @@ class SitlServer:
     def _run_realtime(self) -> None:
         ep = self.endpoint
         period = ep.frame_period
-        t0_wall = time.monotonic() - ep.t / self.speed
+        self._t0_wall = t0_wall = time.monotonic() - ep.t / self.speed
         k = round(ep.t / period)
         up = ep.radio.up
         while not self._done():
@@ -116,7 +119,7 @@ class SitlServer:
                 if plant_now >= t_frame:
                     break
                 wake = t_frame if up.next_due() is None else min(t_frame, up.next_due())
-                self._read(wait=max(0.0, (wake - plant_now) / self.speed), now=plant_now)
+                self._read(wait=max(0.0, (wake - plant_now) / self.speed), now=self._wall_now)
             self.stats.lateness.append((plant_now - t_frame) / self.speed)
             for d in ep.advance_to(t_frame):
                 self.link.send_bytes(d.data)
@@ -129,11 +132,20 @@ class SitlServer:
         ep = self.endpoint
         ep.frame()
         self.stats.frames += 1
+        self.link.flush()  # the tlog holds every frame as it goes out
         if self.truth is not None:
             self._send_truth()
 
-    def _read(self, wait: float, now: float | None = None, answer_usec: int | None = None) -> bool:
-        """Read what the companion sent; True if it holds the setpoint answering answer_usec."""
+    def _wall_now(self) -> float:
+        """Real time: the plant time of the wall clock's now."""
+        return (time.monotonic() - self._t0_wall) * self.speed
+
+    def _read(self, wait: float, now=None, answer_usec: int | None = None) -> bool:
+        """Read what the companion sent; True if it holds the setpoint answering answer_usec.
+
+        Bytes enter the down channel at ``now``: a plant time, or a callable giving it (real
+        time: read after the wait, so an answer is stamped when it arrived, not when the wait
+        began); None: the plant's time (lockstep)."""
         transport = self.link.transport
         chunks = transport.read()
         if not chunks and wait > 0.0:
@@ -141,7 +153,7 @@ class SitlServer:
             if ready:
                 chunks = transport.read()
         answered = False
-        t = self.endpoint.t if now is None else now
+        t = self.endpoint.t if now is None else now() if callable(now) else now
         for data in chunks:
             if transport.kind == "udpin":
                 transport.set_peer(transport.last_source)

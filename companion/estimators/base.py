@@ -19,8 +19,9 @@ __all__ = ["Estimator", "TruthEstimator", "finite", "unit", "wrap_pi", "GRAVITY"
            "DEFAULT_MAG_NED"]
 
 GRAVITY = 9.80665  # m/s²
-# Earth field, tesla, NED; a mid-European figure (about 48 µT, inclination 64°, declination 2°).
-DEFAULT_MAG_NED = (2.1e-5, 0.07e-5, 4.3e-5)
+# Earth field, tesla, NED: 48 µT, inclination 63.5°, declination 3° — the plant's default
+# location (sitl/sensors/config.py MagConfig), so SITL headings agree out of the box.
+DEFAULT_MAG_NED = (2.1400e-5, 0.1122e-5, 4.2959e-5)
 
 
 @runtime_checkable

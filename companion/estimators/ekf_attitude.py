@@ -34,8 +34,7 @@ from companion.estimate import Estimate, EstimatorHealth
 from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite, wrap_pi
 from companion.estimators.quest import accel_mag_quat
 from companion.estimators.velmatch import VelocityMatcher
-from mavhil.geometry import IDENTITY, euler_to_quat, quat_exp, quat_mul, quat_rotate_inv, \
-    quat_to_euler
+from mavhil.geometry import IDENTITY, quat_exp, quat_mul, quat_rotate_inv, quat_to_euler
 from mavhil.measurements import SensorFrame
 
 __all__ = ["AttitudeEkfConfig", "AttitudeEkf", "f_att", "F_att", "quat_exp_jacobian",

@@ -19,8 +19,8 @@ b_a (3, m/s² body), b_baro (1, m)]``. filterpy's ExtendedKalmanFilter holds x a
   fixes (and through a GPS dropout) instead of assuming ``f ≈ −g``.
 - magnetometer, heading only (``h_yaw``), as in the attitude EKF.
 Every block is χ²-gated (``gated_fuse``); rejected samples are counted. When the motion
-measurements (drag, GPS) stay rejected for ``realign_s`` while the vehicle is unaccelerated,
-the attitude is far off (e.g. 90°): it is re-levelled from accelerometer + magnetometer (TRIAD)
+measurements (drag, GPS) stay rejected, or the accelerometer points more than 20° from the
+estimated "up" with ``‖f‖ ≈ g``, for ``realign_s``, the attitude is far off (e.g. 90°): it is re-levelled from accelerometer + magnetometer (TRIAD)
 with velocity from GPS, as PX4's EKF2 resets on sustained innovation failures.
 """
 
@@ -312,13 +312,19 @@ class NavEkf:
         if gps_block is not None and ok[gps_block]:
             self._gps_ok_t = frame.t
         self._good_s = self._good_s + dt if all(ok) else 0.0
-        # Sustained rejection of the motion measurements (drag, GPS) while the vehicle is not
-        # accelerating means the attitude is far off: re-level from accelerometer + magnetometer.
+        # Sustained rejection of the motion measurements (drag, GPS), or an accelerometer that
+        # points 20° away from the estimated "up" while ‖f‖ ≈ g (no multirotor manoeuvre can do
+        # that for a second), means the attitude is far off: re-level from accel + magnetometer.
         motion_bad = any(not k for k, blk in zip(ok, blocks) if blk[0].shape[0] in (2, 6))
-        self._bad_s = self._bad_s + dt if motion_bad else 0.0
         f = imu.accel_b
-        if self._bad_s > c.realign_s and finite(f) and m is not None and finite(m) and \
-                abs(math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2) - c.gravity) < 0.05 * c.gravity:
+        fn = math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
+        level_flight = abs(fn - c.gravity) < 0.05 * c.gravity
+        if level_flight:
+            d = h_dir(self.x[Q_], (0.0, 0.0, 1.0))
+            if -(d[0] * f[0] + d[1] * f[1] + d[2] * f[2]) / fn < math.cos(math.radians(20.0)):
+                motion_bad = True
+        self._bad_s = self._bad_s + dt if motion_bad else 0.0
+        if self._bad_s > c.realign_s and level_flight and m is not None and finite(m):
             self._realign(f, m, gps if gps is not None and gps.fix else None)
             self._bad_s = 0.0
         return self.estimate()

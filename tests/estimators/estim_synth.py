@@ -4,13 +4,13 @@ The attitude follows a smooth profile (roll, pitch, yaw functions of time); the 
 obeys the multirotor model — thrust along body −z holding altitude, rotor drag
 ``−(k_d/m) v_b`` on body x/y — so the accelerometer reads what a real one reads:
 ``f_b = Rᵀ(a_w − g) = (−c v_b,x, −c v_b,y, −T/m − c_z v_b,z)``, not ``−Rᵀ g``. Integrated with
-RK-free semi-implicit Euler at 1 kHz, sampled at 50 Hz; sensors = truth + seeded noise.
+semi-implicit Euler at 1 kHz, sampled at 50 Hz; sensors = truth + seeded noise.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np

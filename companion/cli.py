@@ -1,0 +1,94 @@
+"""``mavhil companion``: the brain — estimation, control, allocation, modes, failsafes."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from pathlib import Path
+
+from mavhil.errors import ConfigError
+
+DEFAULTS = {"vehicle": "udpin:127.0.0.1:14540", "gcs": "udpout:127.0.0.1:14550",
+            "output": "motors", "airframe": "quad-1250", "estimator": "complementary",
+            "controller": "quaternion", "params": None, "signing_key": None, "tlog": None,
+            "duration_s": None, "delay_compensation": True}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from companion.flight import CONTROLLERS, ESTIMATORS
+    S = argparse.SUPPRESS
+    p.add_argument("--config", metavar="FILE", help="TOML file with any of these settings")
+    p.add_argument("--vehicle", default=S, metavar="ADDR",
+                   help="vehicle link (default udpin:127.0.0.1:14540)")
+    p.add_argument("--gcs", default=S, metavar="ADDR",
+                   help="ground-station link (default udpout:127.0.0.1:14550)")
+    p.add_argument("--output", choices=("motors", "attitude"), default=S,
+                   help="motors: HIL_ACTUATOR_CONTROLS, every loop closed here; attitude: "
+                        "SET_ATTITUDE_TARGET, the vehicle closes the inner loop (default motors)")
+    p.add_argument("--airframe", default=S, metavar="NAME", help="airframe preset or TOML file")
+    p.add_argument("--estimator", choices=ESTIMATORS, default=S,
+                   help="state estimator (default complementary)")
+    p.add_argument("--controller", choices=CONTROLLERS, default=S,
+                   help="attitude law (default quaternion: the tilt/yaw PD)")
+    p.add_argument("--params", default=S, metavar="FILE",
+                   help="parameter file (TOML), loaded at start and saved on PARAM_SET")
+    p.add_argument("--signing-key", default=S, metavar="FILE", help="MAVLink 2 signing key file")
+    p.add_argument("--tlog", default=S, metavar="PATH",
+                   help="record both links (PATH.vehicle.tlog, PATH.gcs.tlog)")
+    p.add_argument("--no-delay-compensation", dest="delay_compensation", action="store_false",
+                   default=S, help="do not predict the estimate forward by the loop latency")
+    p.add_argument("--duration-s", type=float, default=S, help="stop after this much wall time")
+
+
+def settings(args: argparse.Namespace) -> dict:
+    s = dict(DEFAULTS)
+    if getattr(args, "config", None):
+        path = Path(args.config)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(str(path), "config", "file not found") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(str(path), "toml", str(exc)) from None
+        for key, value in data.items():
+            if key not in s:
+                raise ConfigError(str(path), key, "unknown key")
+            s[key] = value
+    s.update({k: v for k, v in vars(args).items() if k != "config"})
+    return s
+
+
+def build(s: dict):
+    from companion.flight import FlightConfig, FlightStack
+    from companion.node import CompanionNode
+    from mavhil.airframe import load_airframe
+    from mavhil.link import Signing, open_link
+
+    airframe = load_airframe(s["airframe"])
+    config = FlightConfig(controller=s["controller"], estimator=s["estimator"],
+                          delay_compensation=bool(s["delay_compensation"]))
+    stack = FlightStack(airframe, config)
+    signing = Signing.from_key_file(s["signing_key"]) if s["signing_key"] else None
+    tlog = s["tlog"]
+    vehicle = open_link(s["vehicle"], source_system=1, source_component=191, signing=signing,
+                        tlog=f"{tlog}.vehicle.tlog" if tlog else None, timesync_period_s=1.0)
+    gcs = open_link(s["gcs"], source_system=1, source_component=1, signing=signing,
+                    tlog=f"{tlog}.gcs.tlog" if tlog else None, timesync_period_s=None)
+    return CompanionNode(vehicle, gcs, stack, output=s["output"], params_path=s["params"])
+
+
+def run(args: argparse.Namespace) -> int:
+    s = settings(args)
+    node = build(s)
+    try:
+        node.run(s["duration_s"])
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.vehicle.close()
+        node.gcs.close()
+    med, p99 = node.stats.compute_summary()
+    print(f"companion: {node.stats.frames} frames, {node.stats.setpoints} setpoints, "
+          f"compute median {med:.0f} µs p99 {p99:.0f} µs", file=sys.stderr)
+    return 0

@@ -1,0 +1,229 @@
+"""The companion's per-frame work, pure: sensor frame in, setpoint out.
+
+One call of :meth:`FlightStack.step` per radio frame (the off-board testbed's loop, sampled at
+the 50 Hz link rate):
+
+    estimate  = estimator.update(frame)                 attitude (and position) estimate
+    estimate += altitude.update(frame, q)               altitude and climb rate
+    estimate  = delay.predict(estimate, latency)        forward by the measured loop latency
+    setpoint  = mode law (pilot tilt, altitude hold, position, take-off, land)
+    wrench    = attitude law (pid | quaternion | nonlinear | backstepping | lqr)
+    commands  = mixer(wrench, V_batt, â_i)              allocation + f_mot⁻¹ + motor gains
+
+The mode law per flight mode (companion/modes.py): ATTITUDE flies the pilot's tilt and thrust;
+ALT_HOLD the pilot's tilt with the altitude held (pilot z → climb rate); VELOCITY turns the
+tilt into a velocity; POSITION holds the position where it was entered; TAKEOFF climbs to the
+take-off altitude; LAND descends at ``land_rate``. The GCS failsafe zeroes the pilot's input
+before it gets here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from companion.allocation import Mixer, MotorGainConfig, MotorGainEstimator
+from companion.control import (AltitudeController, AltitudeGains, AltitudeSetpoint,
+                               AttitudeSetpoint, BacksteppingController, BacksteppingGains,
+                               LqrController, LqrGains, NonlinearController, NonlinearGains,
+                               PidController, PidGains, PilotGains, PilotInput, PilotTilt,
+                               PositionController, PositionGains, PositionSetpoint,
+                               TiltPdController, TiltPdGains, Wrench, stick_to_tilt)
+from companion.estimate import Estimate
+from companion.estimators.altitude import AltitudeEstimator
+from companion.estimators.delay import DelayCompensator
+from companion.modes import Mode
+from mavhil.airframe import G, Airframe
+from mavhil.measurements import SensorFrame
+
+__all__ = ["CONTROLLERS", "ESTIMATORS", "FlightConfig", "FlightStack", "FrameOutput",
+           "PilotCommand", "make_attitude_law", "make_estimator"]
+
+CONTROLLERS = ("pid", "quaternion", "nonlinear", "backstepping", "lqr")
+ESTIMATORS = ("complementary", "ekf", "nav", "ahrs", "truth")
+
+
+@dataclass(frozen=True, slots=True)
+class PilotCommand:
+    """MANUAL_CONTROL scaled: x forward tilt, y right tilt (−1..1, the pilot's frame), z 0..1
+    thrust (0.5 = hold in the altitude modes), r yaw rate (−1..1)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    r: float = 0.0
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    controller: str = "quaternion"
+    estimator: str = "complementary"
+    delay_compensation: bool = True
+    motor_gain_estimation: bool = True
+    takeoff_altitude: float = 1.5  # m
+    land_rate: float = 0.5  # m/s
+    climb_rate_max: float = 1.5  # m/s at full pilot z in the altitude modes
+    pilot_heading: float = 0.0  # rad, the pilot's facing (NED bearing) for stick_to_tilt
+
+
+@dataclass(frozen=True, slots=True)
+class FrameOutput:
+    commands: tuple[float, ...]  # u_i in [0, 1]
+    wrench: Wrench  # what the attitude law asked for
+    target: AttitudeSetpoint  # the attitude setpoint (for ATTITUDE_TARGET / SET_ATTITUDE_TARGET)
+    estimate: Estimate
+    saturated: bool
+
+
+def _tilt_pd_for(airframe: Airframe, wn: float = 5.0, zeta: float = 0.8,
+                 wn_yaw: float = 3.0, zeta_yaw: float = 0.9) -> TiltPdGains:
+    ixx, iyy, izz = airframe.inertia
+    i_t = 0.5 * (ixx + iyy)
+    return TiltPdGains(k_ph=i_t * wn**2, k_dh=2 * zeta * wn * i_t,
+                       k_pz=izz * wn_yaw**2, k_dz=2 * zeta_yaw * wn_yaw * izz)
+
+
+def make_attitude_law(name: str, airframe: Airframe):
+    inertia = airframe.inertia
+    if name == "pid":
+        return PidController(PidGains.for_inertia(inertia))
+    if name == "quaternion":
+        return TiltPdController(_tilt_pd_for(airframe))
+    if name == "nonlinear":
+        return NonlinearController(NonlinearGains.for_inertia(inertia))
+    if name == "backstepping":
+        return BacksteppingController(replace(BacksteppingGains.paper(inertia, airframe.mass)))
+    if name == "lqr":
+        return LqrController(LqrGains(inertia=inertia))
+    raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+
+
+def make_estimator(name: str, mag_w=None):
+    from companion.estimators import ahrs, base, complementary, ekf_attitude, ekf_nav
+    if name == "complementary":
+        cfg = complementary.ComplementaryConfig()
+        return complementary.ComplementaryFilter(replace(cfg, mag_w=mag_w) if mag_w else cfg)
+    if name == "ekf":
+        cfg = ekf_attitude.AttitudeEkfConfig()
+        return ekf_attitude.AttitudeEkf(replace(cfg, mag_w=mag_w) if mag_w and hasattr(cfg, "mag_w") else cfg)
+    if name == "nav":
+        cfg = ekf_nav.NavEkfConfig()
+        return ekf_nav.NavEkf(replace(cfg, mag_w=mag_w) if mag_w and hasattr(cfg, "mag_w") else cfg)
+    if name == "ahrs":
+        return ahrs.AhrsPassthrough()
+    if name == "truth":
+        return base.TruthEstimator()
+    raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got {name!r}")
+
+
+@dataclass
+class FlightStack:
+    airframe: Airframe
+    config: FlightConfig = field(default_factory=FlightConfig)
+    mag_w: tuple | None = None
+
+    def __post_init__(self) -> None:
+        af, c = self.airframe, self.config
+        self.estimator = make_estimator(c.estimator, self.mag_w)
+        self.altitude = AltitudeEstimator()
+        self.delay = DelayCompensator(af.inertia, af.motor.tau)
+        self.law = make_attitude_law(c.controller, af)
+        t_max = af.max_thrust()
+        self.alt_ctl = AltitudeController(AltitudeGains.for_airframe(af))
+        self.pilot = PilotTilt(PilotGains(thrust_max=t_max))
+        self.position = PositionController(PositionGains(mass=af.mass, thrust_max=t_max))
+        self.mixer = Mixer(af)
+        self.gains_est = MotorGainEstimator(af, MotorGainConfig.for_airframe(af))
+        self.latency = 0.0  # s, the loop latency the plant reports (or the link measures)
+        self._hold_alt: float | None = None
+        self._hold_p: tuple | None = None
+        self._last_commands = (0.0,) * af.n_rotors
+        self._mode = Mode.DISARMED
+
+    def reset_controllers(self) -> None:
+        for part in (self.law, self.alt_ctl, self.pilot, self.position):
+            part.reset()
+        self._hold_alt = self._hold_p = None
+
+    # ------------------------------------------------------------ per frame
+
+    def estimate(self, frame: SensorFrame, dt: float) -> Estimate:
+        est = self.estimator.update(frame, dt)
+        if est.altitude is None:
+            alt = self.altitude.update(frame, dt, est.q_wb)
+            est = replace(est, altitude=alt.altitude, climb_rate=alt.climb_rate)
+        return est
+
+    def step(self, frame: SensorFrame, mode: Mode, pilot: PilotCommand, dt: float) -> FrameOutput:
+        est = self.estimate(frame, dt)
+        v_batt = frame.battery.voltage if frame.battery else None
+        if self.config.motor_gain_estimation and mode != Mode.DISARMED:
+            self.gains_est.update(self._last_commands, frame.rotor_speeds, v_batt, dt)
+        if mode != self._mode:
+            self._enter(mode, est)
+        if mode == Mode.DISARMED:
+            self._last_commands = (0.0,) * self.airframe.n_rotors
+            return FrameOutput(self._last_commands, Wrench(), AttitudeSetpoint(est.q_wb), est,
+                               False)
+        ctl_est = est
+        if self.config.delay_compensation and self.latency > 0.0:
+            ctl_est = self.delay.predict(est, self.latency)
+        target = self._setpoint(ctl_est, mode, pilot, dt)
+        wrench = self.law.update(ctl_est, target, dt)
+        out = self.mixer.mix(wrench, v_batt, self.gains_est.gains if
+                             self.config.motor_gain_estimation else None)
+        if hasattr(self.law, "track"):
+            self.law.track(out.achieved)
+        self.delay.record(frame.t, (out.achieved.mx, out.achieved.my, out.achieved.mz))
+        self._last_commands = out.commands
+        return FrameOutput(out.commands, wrench, target, est, out.saturated)
+
+    def _enter(self, mode: Mode, est: Estimate) -> None:
+        if self._mode == Mode.DISARMED:
+            self.reset_controllers()
+        self._mode = mode
+        self._hold_alt = est.altitude if est.altitude is not None else 0.0
+        self._hold_p = est.p_w
+
+    def _setpoint(self, est: Estimate, mode: Mode, pilot: PilotCommand,
+                  dt: float) -> AttitudeSetpoint:
+        c = self.config
+        alpha, gamma = stick_to_tilt(pilot.x, pilot.y, c.pilot_heading,
+                                     self.pilot.gains.alpha_max)
+        if mode == Mode.ATTITUDE:
+            return self.pilot.update(est, PilotInput(alpha, gamma, pilot.z, pilot.r), dt)
+        if mode in (Mode.VELOCITY, Mode.POSITION) and est.p_w is not None:
+            if mode == Mode.VELOCITY:
+                sp = self.pilot.velocity(est, PilotInput(alpha, gamma, 2 * pilot.z - 1, pilot.r), dt)
+            else:
+                sp = PositionSetpoint(self._hold_p or est.p_w, yaw=self.pilot._yaw(
+                    est, PilotInput(), dt))
+            return self.position.update(est, sp, dt)
+        # ALT_HOLD, TAKEOFF, LAND (and the position modes without a position estimate)
+        if mode == Mode.TAKEOFF:
+            alt_sp = AltitudeSetpoint(c.takeoff_altitude)
+            alpha = 0.0
+        elif mode == Mode.LAND:
+            alt_sp = AltitudeSetpoint(None, -c.land_rate)
+            alpha = 0.0
+        else:
+            climb = max(-1.0, min(1.0, 2.0 * pilot.z - 1.0))
+            if abs(climb) < 0.1:
+                alt_sp = AltitudeSetpoint(self._hold_alt)
+            else:
+                alt_sp = AltitudeSetpoint(None, climb * c.climb_rate_max)
+                self._hold_alt = est.altitude
+        att = self.pilot.update(est, PilotInput(alpha, gamma, 0.0, pilot.r), dt)
+        thrust = self.alt_ctl.update(est, alt_sp, dt)
+        return AttitudeSetpoint(att.q_d, thrust, att.omega_ff_b)
+
+    def hover_thrust_fraction(self) -> float:
+        return self.airframe.mass * G / self.airframe.max_thrust()
+
+    def landed(self, est: Estimate) -> bool:
+        alt, climb = est.altitude, est.climb_rate
+        return alt is not None and alt < 0.15 and (climb is None or abs(climb) < 0.3)
+
+    @staticmethod
+    def finite_pilot(x: float, y: float, z: float, r: float) -> bool:
+        return all(math.isfinite(v) for v in (x, y, z, r))

@@ -1,0 +1,114 @@
+"""The companion's parameters: every gain and limit, by a MAVLink name of at most 16 characters.
+
+A parameter is a float field of one of the gains/config dataclasses the flight stack holds; it
+is named ``PREFIX_FIELD`` (upper case) and set by rebuilding that dataclass with
+``dataclasses.replace`` and handing it back to its owner, so a law never sees a half-updated
+gain set. Values outside ``[lo, hi]`` or not finite are refused, and nothing changes.
+Saved to and loaded from a TOML file ``{NAME = value}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from mavhil.errors import ConfigError
+
+__all__ = ["Param", "ParamTable", "ParamError"]
+
+
+class ParamError(ValueError):
+    pass
+
+
+@dataclass
+class Param:
+    name: str
+    get: Callable[[], float]
+    set: Callable[[float], None]
+    lo: float
+    hi: float
+
+
+class ParamTable:
+    def __init__(self) -> None:
+        self.params: dict[str, Param] = {}
+
+    def add(self, name: str, get, set_, lo: float = -1e6, hi: float = 1e6) -> None:
+        if len(name) > 16:
+            raise ValueError(f"parameter name {name!r} is longer than 16 characters")
+        if name in self.params:
+            raise ValueError(f"parameter {name!r} defined twice")
+        self.params[name] = Param(name, get, set_, lo, hi)
+
+    def add_dataclass(self, prefix: str, get_obj, set_obj, lo: float = 0.0, hi: float = 1e4,
+                      skip: tuple[str, ...] = ()) -> None:
+        """One parameter per float field of the dataclass ``get_obj()`` returns."""
+        for f in dataclasses.fields(get_obj()):
+            value = getattr(get_obj(), f.name)
+            if dataclasses.is_dataclass(value):  # nested gains, e.g. PidGains.roll: PID_ROLL_KP
+
+                def get_inner(n=f.name):
+                    return getattr(get_obj(), n)
+
+                def set_inner(v, n=f.name):
+                    set_obj(dataclasses.replace(get_obj(), **{n: v}))
+
+                self.add_dataclass(f"{prefix}_{f.name}", get_inner, set_inner, lo, hi, skip)
+                continue
+            if f.name in skip or isinstance(value, bool) or not isinstance(value, (int, float)):
+                continue
+            if not math.isfinite(value):
+                continue
+            name = f"{prefix}_{f.name}".upper()[:16]
+
+            def setter(v, field_name=f.name):
+                set_obj(dataclasses.replace(get_obj(), **{field_name: v}))
+
+            self.add(name, lambda n=f.name: float(getattr(get_obj(), n)), setter,
+                     min(lo, value), max(hi, value))
+
+    def names(self) -> list[str]:
+        return list(self.params)
+
+    def index(self, name: str) -> int:
+        return self.names().index(name)
+
+    def get(self, name: str) -> float:
+        return self.params[name].get()
+
+    def set(self, name: str, value: float) -> float:
+        """Set and return the value now in force; ParamError (nothing changed) when refused."""
+        p = self.params.get(name)
+        if p is None:
+            raise ParamError(f"no parameter {name}")
+        if not math.isfinite(value) or not p.lo <= value <= p.hi:
+            raise ParamError(f"{name}={value:g} outside [{p.lo:g}, {p.hi:g}]")
+        p.set(float(value))
+        return p.get()
+
+    def save(self, path: str | Path) -> None:
+        lines = [f"{n} = {self.get(n)!r}" for n in self.names()]
+        Path(path).write_text("# mavhil companion parameters\n" + "\n".join(lines) + "\n")
+
+    def load(self, path: str | Path) -> None:
+        path = Path(path)
+        if not path.exists():
+            return
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(str(path), "toml", str(exc)) from None
+        for name, value in data.items():
+            if name not in self.params:
+                raise ConfigError(str(path), name, "unknown parameter")
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(str(path), name, f"must be a number, got {value!r}")
+            try:
+                self.set(name, float(value))
+            except ParamError as exc:
+                raise ConfigError(str(path), name, str(exc)) from None

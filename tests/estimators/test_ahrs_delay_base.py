@@ -1,0 +1,121 @@
+"""AHRS passthrough/fusion, the null estimator, and delay compensation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.estimate import Estimate
+from companion.estimators import (AhrsFusion, AhrsPassthrough, ComplementaryFilter,
+                                  DelayCompensator, Estimator, TruthEstimator, slerp)
+from mavhil.geometry import IDENTITY, euler_to_quat, quat_angle, quat_to_euler
+from mavhil.measurements import AttitudeSample, ImuSample, SensorFrame
+
+G = 9.80665
+MAG = (2.1e-5, 0.07e-5, 4.3e-5)
+
+
+def frame(t, q=None, omega=(0.0, 0.0, 0.0)):
+    att = AttitudeSample(t, q, omega) if q is not None else None
+    return SensorFrame(t, ImuSample(t, (0.0, 0.0, 0.0), (0.0, 0.0, -G), MAG), attitude=att)
+
+
+@pytest.mark.parametrize("cls", [TruthEstimator, AhrsPassthrough])
+def test_passthrough_uses_ahrs_and_rejects_bad(cls):
+    est = cls()
+    assert isinstance(est, Estimator)
+    q = euler_to_quat(0.2, -0.1, 1.0)
+    e = est.update(frame(0.02, q, (0.1, 0.2, 0.3)), 0.02)
+    np.testing.assert_allclose(e.q_wb, q, atol=1e-12)
+    assert e.omega_b == (0.1, 0.2, 0.3)
+    assert e.health.converged
+    for bad in [(math.nan, 0.0, 0.0, 1.0), (2.0, 0.0, 0.0, 0.0)]:
+        e = est.update(frame(0.04, bad), 0.02)
+        np.testing.assert_allclose(e.q_wb, q, atol=1e-12)
+    assert e.health.rejected == 2
+
+
+def test_passthrough_goes_stale():
+    est = AhrsPassthrough(stale_s=0.1)
+    est.update(frame(0.02, IDENTITY), 0.02)
+    for k in range(2, 10):
+        e = est.update(frame(0.02 * k), 0.02)
+    assert not e.health.converged
+
+
+def test_slerp_midpoint_and_ends():
+    p, q = euler_to_quat(0, 0, 0), euler_to_quat(0, 0, 1.0)
+    assert quat_angle(slerp(p, q, 0.0), p) < 1e-9
+    assert quat_angle(slerp(p, q, 1.0), q) < 1e-9
+    assert abs(quat_to_euler(slerp(p, q, 0.5))[2] - 0.5) < 1e-9
+    # shortest path whatever the sign
+    assert abs(quat_to_euler(slerp(p, tuple(-c for c in q), 0.5))[2] - 0.5) < 1e-9
+
+
+def test_fusion_weights_and_fallback():
+    q_ahrs = euler_to_quat(0.0, 0.0, 0.4)
+    fused = AhrsFusion(ComplementaryFilter(), weight=0.5)
+    e = fused.update(frame(0.02, q_ahrs), 0.02)
+    # own filter says identity (level, field north), AHRS says yaw 0.4: half way
+    assert abs(quat_to_euler(e.q_wb)[2] - 0.2) < 0.01
+    for k in range(2, 30):
+        e = fused.update(frame(0.02 * k), 0.02)  # AHRS silent: own estimate only
+    assert abs(quat_to_euler(e.q_wb)[2]) < 0.01
+    with pytest.raises(ValueError):
+        AhrsFusion(ComplementaryFilter(), weight=1.5)
+
+
+J = (0.0232, 0.0232, 0.0468)
+
+
+def est_at(t, q=IDENTITY, omega=(0.0, 0.0, 0.0)):
+    return Estimate(t=t, q_wb=q, omega_b=omega)
+
+
+def test_delay_zero_commands_constant_rate():
+    dc = DelayCompensator(J, motor_tau=0.0)
+    e = dc.predict(est_at(1.0, omega=(0.0, 0.0, 0.5)), 0.1)
+    assert e.t == pytest.approx(1.1)
+    assert quat_to_euler(e.q_wb)[2] == pytest.approx(0.05, abs=1e-9)
+    assert dc.predict(est_at(1.0), 0.0) == est_at(1.0)
+
+
+def test_delay_pending_commands_closed_form():
+    """A roll moment M answering the sample at t_e − L/2 acts for the last L/2 of the window."""
+    L, M = 0.1, 0.05
+    dc = DelayCompensator(J, motor_tau=0.0, substep=0.0005)
+    dc.record(0.0, (0.0, 0.0, 0.0))
+    dc.record(1.0 - L / 2, (M, 0.0, 0.0))
+    e = dc.predict(est_at(1.0), L)
+    alpha = M / J[0]
+    t_on = L / 2
+    assert e.omega_b[0] == pytest.approx(alpha * t_on, rel=1e-6)
+    assert quat_to_euler(e.q_wb)[0] == pytest.approx(0.5 * alpha * t_on ** 2, rel=1e-3)
+    # a command already acting at t_e (answered before t_e − L) acts for the whole window
+    dc2 = DelayCompensator(J, motor_tau=0.0, substep=0.0005)
+    dc2.record(1.0 - 2 * L, (M, 0.0, 0.0))
+    e2 = dc2.predict(est_at(1.0), L)
+    assert e2.omega_b[0] == pytest.approx(alpha * L, rel=1e-6)
+
+
+def test_delay_motor_lag_slows_the_response():
+    fast = DelayCompensator(J, motor_tau=0.0)
+    slow = DelayCompensator(J, motor_tau=0.05)
+    for dc in (fast, slow):
+        dc.record(0.0, (0.0, 0.0, 0.0))
+        dc.record(0.95, (0.0, 0.05, 0.0))
+    w_fast = fast.predict(est_at(1.0), 0.1).omega_b[1]
+    w_slow = slow.predict(est_at(1.0), 0.1).omega_b[1]
+    assert 0.0 < w_slow < w_fast
+
+
+def test_delay_ignores_nan_and_out_of_order_commands():
+    dc = DelayCompensator(J, motor_tau=0.0)
+    dc.record(0.5, (math.nan, 0.0, 0.0))
+    dc.record(0.9, (0.01, 0.0, 0.0))
+    dc.record(0.8, (1.0, 0.0, 0.0))
+    e = dc.predict(est_at(1.0), 0.2)
+    assert all(math.isfinite(c) for c in e.q_wb + e.omega_b)
+    assert e.omega_b[0] == pytest.approx(0.01 / J[0] * 0.1, rel=1e-6)
+    with pytest.raises(ValueError):
+        DelayCompensator((0.0, 1.0, 1.0))

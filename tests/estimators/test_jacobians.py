@@ -1,0 +1,99 @@
+"""EKF models: f, h and their Jacobians against central finite differences; gating."""
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.estimators.ekf_attitude import (AttitudeEkf, AttitudeEkfConfig, F_att, H_dir,
+                                               H_yaw, f_att, h_dir, h_yaw, quat_exp_jacobian)
+from companion.estimators.ekf_nav import F_nav, H_drag, f_nav, h_drag
+from mavhil.geometry import IDENTITY, euler_to_quat, quat_exp, quat_normalize, quat_rotate_inv
+
+
+def numeric_jacobian(fun, x, eps=1e-6):
+    f0 = np.atleast_1d(fun(x))
+    J = np.zeros((f0.size, x.size))
+    for i in range(x.size):
+        xp, xm = x.copy(), x.copy()
+        xp[i] += eps
+        xm[i] -= eps
+        J[:, i] = (np.atleast_1d(fun(xp)) - np.atleast_1d(fun(xm))) / (2 * eps)
+    return J
+
+
+def states(n, dim, seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        x = rng.normal(size=dim)
+        x[:4] = quat_normalize(rng.normal(size=4))
+        x[4:7] *= 0.05
+        yield x, rng
+
+
+@pytest.mark.parametrize("x,rng", list(states(5, 7, 1)))
+def test_attitude_f_jacobian(x, rng):
+    gyro, dt = tuple(rng.normal(size=3)), 0.02
+    np.testing.assert_allclose(F_att(x, gyro, dt), numeric_jacobian(lambda s: f_att(s, gyro, dt), x),
+                               atol=1e-8)
+
+
+@pytest.mark.parametrize("rv", [(0.0, 0.0, 0.0), (1e-9, -2e-9, 3e-9), (0.01, -0.02, 0.005),
+                                (1.0, 2.0, -0.5)])
+def test_quat_exp_jacobian(rv):
+    num = numeric_jacobian(lambda v: np.array(quat_exp(v)), np.array(rv, float))
+    np.testing.assert_allclose(quat_exp_jacobian(rv), num, atol=1e-8)
+
+
+@pytest.mark.parametrize("x,rng", list(states(5, 7, 2)))
+def test_direction_and_yaw_jacobians(x, rng):
+    u = tuple(quat_normalize((0.0, *rng.normal(size=3)))[1:])
+    np.testing.assert_allclose(H_dir(x, u), numeric_jacobian(lambda s: h_dir(s, u), x), atol=1e-8)
+    np.testing.assert_allclose(H_yaw(x), numeric_jacobian(h_yaw, x), atol=1e-7)
+
+
+def test_h_dir_is_world_to_body():
+    q = euler_to_quat(0.3, -0.4, 1.2)
+    np.testing.assert_allclose(h_dir(np.array([*q, 0, 0, 0]), (0.0, 0.0, 1.0)),
+                               quat_rotate_inv(q, (0.0, 0.0, 1.0)), atol=1e-12)
+    assert abs(h_yaw(np.array([*q, 0, 0, 0]))[0] - 1.2) < 1e-12
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_nav_f_and_drag_jacobians(seed):
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=17)
+    x[6:10] = quat_normalize(rng.normal(size=4))
+    x[10:16] *= 0.05
+    gyro, accel, dt = tuple(rng.normal(size=3)), (0.3, -0.2, -9.7), 0.02
+    np.testing.assert_allclose(F_nav(x, gyro, accel, dt),
+                               numeric_jacobian(lambda s: f_nav(s, gyro, accel, dt), x), atol=1e-8)
+    np.testing.assert_allclose(H_drag(x, 0.25), numeric_jacobian(lambda s: h_drag(s, 0.25), x),
+                               atol=1e-8)
+
+
+def test_nav_f_free_fall_and_hover():
+    x = np.zeros(17)
+    x[6:10] = IDENTITY
+    # hovering: f = −g, nothing moves
+    xn = f_nav(x, (0.0, 0.0, 0.0), (0.0, 0.0, -9.80665), 0.1)
+    np.testing.assert_allclose(xn, x, atol=1e-12)
+    # free fall: f = 0, v_z = g dt, p_z = ½ g dt²
+    xn = f_nav(x, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.1)
+    np.testing.assert_allclose(xn[3:6], (0.0, 0.0, 0.980665))
+    np.testing.assert_allclose(xn[0:3], (0.0, 0.0, 0.5 * 9.80665 * 0.01))
+
+
+def test_outlier_accel_gated_and_counted_state_untouched():
+    ekf = AttitudeEkf(AttitudeEkfConfig())
+    g = 9.80665
+    for _ in range(100):
+        ekf.predict((0.0, 0.0, 0.0), 0.02)
+        assert ekf.update_accel((0.0, 0.0, -g))
+    q_before, rejected = ekf.q_wb, ekf.estimate().health.rejected
+    tilted = quat_rotate_inv(euler_to_quat(math.radians(40), 0.0, 0.0), (0.0, 0.0, -g))
+    assert not ekf.update_accel(tilted)
+    assert ekf.q_wb == q_before
+    e = ekf.estimate()
+    assert e.health.rejected == rejected + 1
+    assert e.health.innovation_ratio > 1.0

@@ -1,0 +1,115 @@
+"""The navigation EKF on synthetic multirotor flights: accuracy, GPS dropout, outliers, NaN."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from companion.estimators import NavEkf, NavEkfConfig
+from estim_synth import Noise, bench_profile, fly, hover_profile, tilt_heading_error
+from mavhil.geometry import quat_mul
+
+
+def run(est, frames, truth, inject=None):
+    out = []
+    for i, (fr, tr) in enumerate(zip(frames, truth)):
+        if inject is not None:
+            fr = inject(i, fr)
+        e = est.update(fr, 0.02)
+        tilt, head = tilt_heading_error(e.q_wb, tr.q_wb)
+        out.append((math.degrees(tilt), math.degrees(head),
+                    float(np.linalg.norm(np.subtract(e.p_w, tr.p_w))),
+                    float(np.linalg.norm(np.subtract(e.v_w, tr.v_w)))))
+    return e, np.array(out)
+
+
+def make(truth, **kw):
+    return NavEkf(NavEkfConfig(q0=truth[0].q_wb, p0=truth[0].p_w, **kw))
+
+
+@pytest.fixture(scope="module")
+def manoeuvres():
+    return fly(45.0, bench_profile, Noise(), seed=21)
+
+
+def test_tracks_manoeuvring_flight(manoeuvres):
+    frames, truth = manoeuvres
+    e, out = run(make(truth), frames, truth)
+    assert np.max(out[100:, 0]) < 2.0  # tilt, deg
+    assert math.sqrt(np.mean(out[100:, 0] ** 2)) < 0.6
+    assert np.max(out[100:, 2]) < 1.0  # position, m
+    assert np.max(out[100:, 3]) < 0.5  # velocity, m/s
+    assert abs(e.altitude + truth[-1].p_w[2]) < 0.5
+    assert e.health.converged
+
+
+def test_gps_dropout_does_not_diverge(manoeuvres):
+    frames, truth = manoeuvres
+    dropped = fly(45.0, bench_profile, Noise(gps_dropout=((20.0, 35.0),)), seed=21)[0]
+    est = make(truth)
+    e, out = run(est, dropped, truth)
+    ts = np.array([t.t for t in truth])
+    during = (ts > 20.0) & (ts < 35.2)
+    assert np.max(out[during, 2]) < 5.0  # the drag model bounds the velocity error ...
+    assert np.max(out[during, 3]) < 1.0
+    assert np.max(out[during, 0]) < 2.0  # ... and the tilt
+    after = ts > 40.0
+    assert np.max(out[after, 2]) < 1.0  # and GPS pulls it back
+    assert est.position_sigma < 2.0
+
+
+def test_gps_outlier_rejected_and_counted(manoeuvres):
+    frames, truth = manoeuvres
+
+    def inject(i, fr):
+        if fr.gps is not None and 1000 <= i < 1010:
+            g = fr.gps
+            return dataclasses.replace(fr, gps=dataclasses.replace(
+                g, p_w=(g.p_w[0] + 50.0, g.p_w[1], g.p_w[2])))
+        return fr
+
+    _, clean = run(make(truth), frames[:1300], truth[:1300])
+    e, out = run(make(truth), frames[:1300], truth[:1300], inject)
+    assert e.health.rejected >= 2
+    assert np.max(out[1000:, 2]) < 1.0
+    assert np.max(np.abs(out[:, 2] - clean[:, 2])) < 0.3
+
+
+def test_nan_samples_rejected(manoeuvres):
+    frames, truth = manoeuvres
+    nan = float("nan")
+
+    def inject(i, fr):
+        if 600 <= i < 700 and i % 4 == 0:
+            imu = dataclasses.replace(fr.imu, accel_b=(nan, 0.0, 0.0)) if i % 8 == 0 else \
+                dataclasses.replace(fr.imu, gyro_b=(0.0, nan, 0.0))
+            baro = dataclasses.replace(fr.baro, pressure=nan)
+            return dataclasses.replace(fr, imu=imu, baro=baro)
+        return fr
+
+    e, out = run(make(truth), frames[:1000], truth[:1000], inject)
+    assert all(math.isfinite(v) for v in e.q_wb + e.p_w + e.v_w)
+    assert e.health.rejected >= 25
+    assert np.max(out[100:, 0]) < 2.0 and np.max(out[100:, 2]) < 1.0
+
+
+def test_converges_from_90_degree_attitude_error():
+    frames, truth = fly(30.0, hover_profile, Noise(), seed=22)
+    s = math.sqrt(0.5)
+    q0 = quat_mul(truth[0].q_wb, (s, s, 0.0, 0.0))
+    est = NavEkf(NavEkfConfig(q0=q0, p0=truth[0].p_w, p0_att=0.05))
+    e, out = run(est, frames, truth)
+    assert out[0, 0] > 80.0
+    assert np.all(out[-250:, 0] < 1.5)
+    assert np.all(np.abs(out[-250:, 1]) < 3.0)
+    assert np.all(out[-250:, 2] < 1.5)
+    assert est.realignments >= 1
+
+
+def test_quaternion_unit_norm_through_flight(manoeuvres):
+    frames, truth = manoeuvres
+    est = make(truth)
+    for fr in frames[:600]:
+        q = est.update(fr, 0.02).q_wb
+        assert abs(math.sqrt(sum(c * c for c in q)) - 1.0) < 1e-9

@@ -197,6 +197,10 @@ class CompanionNode:
                                 frame.gps, None, frame.rotor_speeds)
         out = self.stack.step(frame, mode, pilot, dt)
         self._out = out
+        alt = out.estimate.altitude
+        if mode == Mode.TAKEOFF and alt is not None and \
+                alt >= self.stack.config.takeoff_altitude - 0.1:
+            sup.set_mode(Mode.ALT_HOLD, self._status(imu.t))
         if not sup.vehicle_failsafe:
             self._send_setpoint(msg.time_usec, out, mode)
         self.stats.frames += 1
@@ -257,8 +261,11 @@ class CompanionNode:
     def _command(self, msg) -> None:
         cmd, sup = msg.command, self.supervisor
         status = self._status(self.now())
-        if not all(math.isfinite(p) for p in (msg.param1, msg.param2, msg.param3, msg.param4,
-                                               msg.param5, msg.param6, msg.param7)):
+        # NaN means "unused / keep current" in several commands (NAV_TAKEOFF's yaw, lat, lon),
+        # so only the parameters a command acts on must be finite.
+        used = {M.MAV_CMD_COMPONENT_ARM_DISARM: (msg.param1, msg.param2),
+                M.MAV_CMD_DO_SET_MODE: (msg.param1, msg.param2)}.get(cmd, ())
+        if not all(math.isfinite(p) for p in used):
             self._text(4, "Command refused: NaN parameter")
             return self._ack(cmd, M.MAV_RESULT_DENIED)
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -276,7 +283,7 @@ class CompanionNode:
             ok, _ = sup.set_mode(mode, status)
             self._ack(cmd, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED)
         elif cmd == M.MAV_CMD_NAV_TAKEOFF:
-            if msg.param7 > 0:
+            if math.isfinite(msg.param7) and 0.3 < msg.param7 < 100.0:
                 self.stack.config = _replace(self.stack.config, takeoff_altitude=msg.param7)
             if not sup.armed:
                 sup.armed_mode = Mode.TAKEOFF

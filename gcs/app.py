@@ -267,7 +267,10 @@ class GcsApp(App):
         Binding("space", "emergency_stop", "E-STOP", priority=True, key_display="SPACE"),
         Binding("question_mark", "help", "Help", key_display="?"),
         Binding("ctrl+q", "quit", "Quit", priority=True),
+        Binding("ctrl+c", "quit", "Quit", priority=True, show=False),
     ]
+
+    watch = None  # optional callable polled twice a second; a string it returns quits
 
     def __init__(self, worker: Any = None, telemetry: TelemetryModel | None = None,
                  pilot: PilotInput | None = None, clock: Callable[[], float] = time.monotonic,
@@ -293,10 +296,17 @@ class GcsApp(App):
         return FlightScreen()
 
     def on_mount(self) -> None:
+        if getattr(self, "watch", None) is not None:
+            self.set_interval(0.5, self._watch)
         self.set_interval(1.0 / self.refresh_hz, self.tick)
         if self.worker is not None:
             self.worker.start()
             self.request_params()
+
+    def _watch(self) -> None:
+        reason = self.watch()
+        if reason:
+            self.exit(reason)
 
     def on_unmount(self) -> None:
         if self.worker is not None:
@@ -439,11 +449,13 @@ class GcsApp(App):
 
 def run_gcs(connect: str = "udpin:0.0.0.0:14550", signing_key: str | bytes | None = None,
             tlog: str | None = None, pilot_board: str | None = None,
-            print_cpu: bool = False) -> None:
+            print_cpu: bool = False, watch=None) -> str | None:
     """Entry for ``mavhil gcs``: open the link (and the pilot board), run the console.
 
     ``signing_key`` is a key file path (or the 32 key bytes). With ``print_cpu`` the console's
-    CPU use (process time / wall time) and refresh rate are printed on exit.
+    CPU use (process time / wall time) and refresh rate are printed on exit. ``watch``, if
+    given, is called twice a second from the UI loop; a string it returns quits the console
+    with that reason (``mavhil up`` uses it to stop when a child program dies).
     """
     from gcs.link_worker import LinkWorker, load_signing_key
 
@@ -451,9 +463,11 @@ def run_gcs(connect: str = "udpin:0.0.0.0:14550", signing_key: str | bytes | Non
     worker = LinkWorker(connect, signing_key=key, tlog=tlog, pilot_board=pilot_board)
     board = PilotBoard() if pilot_board else None
     app = GcsApp(worker=worker, board=board)
+    app.watch = watch
+    result = None
     w0, c0 = time.monotonic(), time.process_time()
     try:
-        app.run()
+        result = app.run()
     finally:
         if app.worker is not None and not app.is_running:
             worker.stop()
@@ -461,6 +475,7 @@ def run_gcs(connect: str = "udpin:0.0.0.0:14550", signing_key: str | bytes | Non
         wall = max(time.monotonic() - w0, 1e-9)
         print(f"console CPU {100 * (time.process_time() - c0) / wall:.1f} % of one core, "
               f"refresh {app.ticks / wall:.1f} Hz")
+    return result
 
 
 # keys the pilot model understands, for documentation and tests

@@ -17,6 +17,7 @@ __all__ = ["main", "SUBCOMMANDS"]
 
 # name → (module, one-line help). Only subcommands that work are listed here.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "up": ("mavhil.flights.up", "plant and companion in the background, the console in front"),
     "sitl": ("sitl.cli", "the plant: physics, sensors, radio emulation, MAVLink endpoint"),
     "companion": ("companion.cli", "the brain: estimation, control, allocation, modes, failsafes"),
     "gcs": ("gcs.cli", "the pilot console (Textual): fly by tilt, telemetry, parameters"),

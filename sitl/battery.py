@@ -69,17 +69,19 @@ class Battery:
 
     def _segment(self, soc: float) -> None:
         """Cache the linear piece of the OCV curve around ``soc`` (ends: flat)."""
+        self._lo, self._hi, self._a, self._b = self.segment(soc)
+
+    def segment(self, soc: float) -> tuple[float, float, float, float]:
+        """The linear piece ``OCV = a + b soc`` on ``[lo, hi)`` around ``soc`` (ends: flat):
+        ``(lo, hi, a, b)``."""
         if soc >= 1.0:
-            self._lo, self._hi, self._a, self._b = 1.0, math.inf, self._v_empty + self._v_span, 0.0
-            return
+            return 1.0, math.inf, self._v_empty + self._v_span, 0.0
         if soc < 0.0:
-            self._lo, self._hi, self._a, self._b = -math.inf, 0.0, self._v_empty, 0.0
-            return
+            return -math.inf, 0.0, self._v_empty, 0.0
         i = bisect_right(_SOC, soc) - 1
         s0, s1 = _SOC[i], _SOC[i + 1]
         b = self._v_span * (_G[i + 1] - _G[i]) / (s1 - s0)
-        self._lo, self._hi = s0, s1
-        self._a, self._b = self._v_empty + self._v_span * _G[i] - b * s0, b
+        return s0, s1, self._v_empty + self._v_span * _G[i] - b * s0, b
 
     def update(self, power: float, dt: float) -> None:
         """Deliver ``power`` W for ``dt`` s: terminal voltage, current, then soc."""

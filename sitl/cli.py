@@ -175,9 +175,10 @@ def channel_dict(s: dict, direction: str) -> dict:
             value = s.get(flag)
         if value is None:
             continue
-        if name == "baud" and value == 0:
-            value = None
-        out[key] = value if value is None else value * scale
+        if name == "baud":  # whole bit/s, 0 = unlimited (ChannelConfig wants an int or None)
+            out[key] = int(value) if value else None
+            continue
+        out[key] = value * scale
     return out
 
 

@@ -40,7 +40,7 @@ import numpy as np
 from mavhil.airframe import G, Airframe
 from sitl.aero import Aero
 
-__all__ = ["Dynamics", "make_rotor_loads", "Loads", "State"]
+__all__ = ["Dynamics", "make_rotor_loads", "make_flight", "Loads", "State"]
 
 State = tuple[float, ...]  # (px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz)
 # F_b (N), M_b (N·m), Ω_r = Σ s_i Ω_i, Ω_Σ = Σ Ω_i, Σ Ω_i³ (for the rotors' power k_Q Σ Ω³)
@@ -216,5 +216,286 @@ def _make_step(airframe: Airframe, aero: Aero, j_r: float):
     namespace = {"sqrt": math.sqrt}
     exec(compile(source, f"<rk4 step {airframe.name}>", "exec"), namespace)
     fn = namespace["step"]
+    fn.source = source
+    return fn
+
+
+# ---------------------------------------------------------------------- the fused flight loop
+
+
+def _signed(coef: float, expr: str) -> str:
+    """`` + c * expr`` or `` - |c| * expr`` ('' when c is 0)."""
+    if coef == 0.0:
+        return ""
+    return f" + {coef!r} * {expr}" if coef > 0.0 else f" - {-coef!r} * {expr}"
+
+
+def _combination(coefs: Sequence[float], names: Sequence[str]) -> str | None:
+    """``Σ c_i name_i`` with equal |c_i| factored out (``c * (t0 - t1 + t2)``); None if all 0."""
+    groups: dict[float, list[str]] = {}
+    for c, name in zip(coefs, names):
+        if c != 0.0:
+            groups.setdefault(abs(c), []).append(("+ " if c > 0.0 else "- ") + name)
+    if not groups:
+        return None
+    out = []
+    for mag, items in groups.items():
+        inner = " ".join(items)
+        inner = inner[2:] if inner.startswith("+ ") else "-" + inner[2:]
+        out.append(f"({inner})" if mag == 1.0 else f"{mag!r} * ({inner})")
+    return " + ".join(out)
+
+
+def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
+                wind_w: Sequence[float] = (0.0, 0.0, 0.0), sums: bool = True,
+                segment: Callable | None = None):
+    """Build ``run(n, y, omega, base, soc, v, lo, hi, oa, ob)``: up to n whole physics steps of
+    ``h`` seconds of an airborne vehicle with fixed (untilted) rotors, open-loop motors, held
+    commands, a steady wind ``wind_w`` and no disturbance, fused in one generated function.
+
+    Per step, the same model as ``Plant.step`` along its general path:
+
+    - rotor speeds, exactly (sitl/motors.py): ``Ω(t+s) = e(s) Ω + (1 − e(s)) (V/V_nom) base``
+      at s = h/2 and h, with V the battery voltage at the step's start and ``base`` the open-loop
+      targets at V_nom (``Motors._base``);
+    - the rotor loads at t, t+h/2, t+h (``make_rotor_loads``, with 1/m, J⁻¹ and the drag
+      coefficients folded into the literals; the end loads are the next step's start loads);
+    - one RK4 step of the rigid body (the equations of ``Dynamics``), quaternion renormalised;
+    - the battery (sitl/battery.py): ``V = (OCV + √(OCV² − 4 R P)) / 2``, ``I = (OCV − V)/R``,
+      ``soc −= I h / (3.6 C)``, with ``P = (k_Q/η) Σ Ω³`` at the end speeds, and the OCV
+      curve's linear piece ``oa + ob soc`` on ``[lo, hi)`` (``segment(soc)`` gives another);
+    - ``sums``: the running sums of ω_b, f_b = R(q)ᵀ(a_w − g) and Ω_i over the steps (what
+      ``SensorSuite.accumulate`` adds up), and the last step's f_b.
+
+    It stops early after a step that ends below the ground (z > 0), *before* adding that step
+    to the sums (the caller puts the vehicle at rest, then accounts for it). Returns
+    ``(k, y, omega, a_w, soc, v, i, lo, hi, oa, ob, touched, sums)`` with k the steps run,
+    ``a_w`` the last step's mean acceleration (m/s², NED) and ``sums`` the tuple
+    ``(Σω (3), Σf (3), ΣΩ (n), f_b (3))`` or None. ``run.source`` shows the code.
+    """
+    if airframe.tilting:
+        raise ValueError("make_flight: fixed rotors only (the tilting path is Plant.step)")
+    n = airframe.n_rotors
+    m = airframe.mass
+    jx, jy, jz = airframe.inertia
+    j_r = airframe.J_R if rotor_gyro else 0.0
+    aero = Aero(airframe.drag)
+    w0 = airframe.wrench_matrix(np.zeros(n)) * airframe.k_T
+    dust = 1e-12 * np.abs(w0).max()
+    w0[np.abs(w0) < dust] = 0.0
+    scale = (1.0 / m, 1.0 / m, 1.0 / m, 1.0 / jx, 1.0 / jy, 1.0 / jz)
+    coefs = [[float(w0[k, i]) * scale[k] for i in range(n)] for k in range(6)]
+    tau = airframe.motor.tau
+    eh, ef = math.exp(-0.5 * h / tau), math.exp(-h / tau)
+    vn = airframe.battery.nominal_v
+    bat = airframe.battery
+    r_int = bat.r_internal
+    per_c = 1.0 / (3.6 * bat.capacity_mah)
+    p_coef = airframe.k_Q / bat.efficiency
+    lin = [x / m for x in aero.linear]
+    quad = [x / m for x in aero.quad]
+    kd = aero.rotor / m
+    kx, ky, kz = (jz - jy) / jx, (jx - jz) / jy, (jy - jx) / jz
+    gxc, gyc = j_r / jx, j_r / jy
+    spins = [r.spin for r in airframe.rotors]
+    nw = [float(x) for x in wind_w]
+    o = [f"o{i}" for i in range(n)]
+    tup = lambda names: ", ".join(names) + ("," if len(names) == 1 else "")  # noqa: E731
+
+    def loads(p: str, speeds: list[str], cubes: bool = False) -> list[str]:
+        """Lines for the loads at one stage point p (names f?p, m?p, g?p, d?p, cubes)."""
+        out = [f"    {'; '.join(f'q{i}{p} = {s} * {s}' for i, s in enumerate(speeds))}"]
+        sq = [f"q{i}{p}" for i in range(n)]
+        for k, name in enumerate(("fx", "fy", "fz", "mx", "my", "mz")):
+            expr = _combination(coefs[k], sq)
+            if expr is not None:
+                out.append(f"    {name}{p} = {expr}")
+        if j_r and (gxc or gyc):
+            wr = _combination([float(s) for s in spins], speeds) or "0.0"
+            out.append(f"    wr{p} = {wr}")
+            if gxc:
+                out.append(f"    gx{p} = {gxc!r} * wr{p}")
+            if gyc:
+                out.append(f"    gy{p} = gx{p}" if gyc == gxc else f"    gy{p} = {gyc!r} * wr{p}")
+        if kd:
+            out.append(f"    os{p} = {' + '.join(speeds)}")
+            for axis in (0, 1):
+                ax = "xy"[axis]
+                if axis == 1 and lin[1] == lin[0]:
+                    out.append(f"    dy{p} = dx{p}")
+                else:
+                    out.append(f"    d{ax}{p} = {lin[axis]!r} + {kd!r} * os{p}"
+                               if lin[axis] else f"    d{ax}{p} = {kd!r} * os{p}")
+        if cubes:
+            out.append(f"    cubes = {' + '.join(f'{sq[i]} * {speeds[i]}' for i in range(n))}")
+        return out
+
+    have = {name: any(c != 0.0 for c in coefs[k])
+            for k, name in enumerate(("fx", "fy", "fz", "mx", "my", "mz"))}
+    gyro_x, gyro_y = bool(j_r and gxc), bool(j_r and gyc)
+
+    def rot(q: tuple[str, str, str, str]) -> list[str]:
+        w, x, y, z = q
+        return [f"    x2 = {x} + {x}; y2 = {y} + {y}; z2 = {z} + {z}",
+                f"    xx = {x} * x2; yy = {y} * y2; zz = {z} * z2",
+                f"    xy = {x} * y2; xz = {x} * z2; yz = {y} * z2",
+                f"    wx = {w} * x2; wy = {w} * y2; wz = {w} * z2",
+                "    r00 = 1.0 - yy - zz; r01 = xy - wz; r02 = xz + wy",
+                "    r10 = xy + wz; r11 = 1.0 - xx - zz; r12 = yz - wx",
+                "    r20 = xz - wy; r21 = yz + wx; r22 = 1.0 - xx - yy"]
+
+    def stage(k: int, p: str, v: tuple, q: tuple, w: tuple, with_rot: bool) -> list[str]:
+        """Derivatives av{k}, aw{k}, aq{k} (aq = 2 q̇) at the stage state with loads p."""
+        out = rot(q) if with_rot else []
+        vx, vy, vz = v
+        qw, qx, qy, qz = q
+        wx, wy, wz = w
+        ex, ey, ez = [f"{s} - {c!r}" if c else s for s, c in zip(v, nw)]
+        if any(nw):
+            out.append(f"    ex = {ex}; ey = {ey}; ez = {ez}")
+            ex, ey, ez = "ex", "ey", "ez"
+        acc = []
+        for axis in range(3):
+            a = "xyz"[axis]
+            u = f"u{a}"
+            out.append(f"    {u} = r0{axis} * {ex} + r1{axis} * {ey} + r2{axis} * {ez}")
+            parts = []
+            if axis < 2 and kd:
+                parts.append(f"d{a}{p}")
+            elif lin[axis]:
+                parts.append(repr(lin[axis]))
+            if quad[axis]:
+                parts.append(f"{quad[axis]!r} * ({u} if {u} > 0.0 else -{u})")
+            force = f"f{a}{p}" if have[f"f{a}"] else ""
+            if parts:
+                drag = f"({' + '.join(parts)}) * {u}"
+                out.append(f"    a{a} = {force} - {drag}" if force else f"    a{a} = -{drag}")
+                acc.append(f"a{a}")
+            else:
+                acc.append(force)
+        for row in range(3):
+            terms = [f"r{row}{c} * {acc[c]}" for c in range(3) if acc[c]]
+            expr = " + ".join(terms) if terms else "0.0"
+            out.append(f"    av{k}{'xyz'[row]} = {expr}" + (f" + {G!r}" if row == 2 else ""))
+        mx = f"mx{p}" if have["mx"] else "0.0"
+        my = f"my{p}" if have["my"] else "0.0"
+        mz = f"mz{p}" if have["mz"] else "0.0"
+        if gyro_x:
+            out.append(f"    aw{k}x = {mx} + {wy} * (gx{p}{_signed(-kx, wz)})")
+        else:
+            out.append(f"    aw{k}x = {mx}{_signed(-kx, f'{wy} * {wz}')}")
+        if gyro_y:
+            out.append(f"    aw{k}y = {my} - {wx} * (gy{p}{_signed(ky, wz)})")
+        else:
+            out.append(f"    aw{k}y = {my}{_signed(-ky, f'{wz} * {wx}')}")
+        out.append(f"    aw{k}z = {mz}{_signed(-kz, f'{wx} * {wy}')}")
+        out += [f"    aq{k}w = -({qx} * {wx} + {qy} * {wy} + {qz} * {wz})",
+                f"    aq{k}x = {qw} * {wx} + {qy} * {wz} - {qz} * {wy}",
+                f"    aq{k}y = {qw} * {wy} + {qz} * {wx} - {qx} * {wz}",
+                f"    aq{k}z = {qw} * {wz} + {qx} * {wy} - {qy} * {wx}"]
+        return out
+
+    def nxt(k: int, c: str, cq: str) -> list[str]:
+        return [f"    svx = vx + {c} * av{k}x; svy = vy + {c} * av{k}y; svz = vz + {c} * av{k}z",
+                f"    sqw = qw + {cq} * aq{k}w; sqx = qx + {cq} * aq{k}x",
+                f"    sqy = qy + {cq} * aq{k}y; sqz = qz + {cq} * aq{k}z",
+                f"    swx = wx_ + {c} * aw{k}x; swy = wy_ + {c} * aw{k}y; swz = wz_ + {c} * aw{k}z"]
+
+    h2, h4 = 0.5 * h, 0.25 * h
+    S = (("svx", "svy", "svz"), ("sqw", "sqx", "sqy", "sqz"), ("swx", "swy", "swz"))
+    Y = (("vx", "vy", "vz"), ("qw", "qx", "qy", "qz"), ("wx_", "wy_", "wz_"))
+    load_names = [f"{a}{{p}}" for a, ok in
+                  (("fx", have["fx"]), ("fy", have["fy"]), ("fz", have["fz"]),
+                   ("mx", have["mx"]), ("my", have["my"]), ("mz", have["mz"]),
+                   ("gx", gyro_x), ("gy", gyro_y), ("dx", bool(kd)), ("dy", bool(kd))) if ok]
+    L: list[str] = [
+        "def run(n, y, omega, base, soc, v, lo, hi, oa, ob):",
+        "    px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx_, wy_, wz_ = y",
+        f"    {tup(o)} = omega",
+        f"    {tup([f'b{i}' for i in range(n)])} = base",
+        "    i = 0.0",
+    ]
+    if sums:
+        L.append("    swx = swy = swz = sfx = sfy = sfz = fbx = fby = fbz = 0.0")
+        L.append(f"    {' = '.join(f'so{i}' for i in range(n))} = 0.0")
+    L += loads("S", o)
+    L += rot(("qw", "qx", "qy", "qz"))
+    L += ["    touched = False", "    k = 0", "    while k < n:"]
+    body: list[str] = [
+        "    k += 1",
+        f"    r = v / {vn!r}",
+        f"    ch = r - r * {eh!r}; cf = r - r * {ef!r}",
+        "    " + "; ".join(f"h{i} = o{i} * {eh!r} + b{i} * ch" for i in range(n)),
+        "    " + "; ".join(f"e{i} = o{i} * {ef!r} + b{i} * cf" for i in range(n)),
+    ]
+    body += loads("M", [f"h{i}" for i in range(n)])
+    body += loads("E", [f"e{i}" for i in range(n)], cubes=True)
+    body += stage(1, "S", *Y, with_rot=False)
+    body += nxt(1, repr(h2), repr(h4))
+    body += stage(2, "M", *S, with_rot=True)
+    body += nxt(2, repr(h2), repr(h4))
+    body += stage(3, "M", *S, with_rot=True)
+    body += nxt(3, repr(h), repr(h2))
+    body += stage(4, "E", *S, with_rot=True)
+    sixth = repr(1.0 / 6.0)
+    body += [
+        f"    dvx = (av1x + av4x + 2.0 * (av2x + av3x)) * {sixth}",
+        f"    dvy = (av1y + av4y + 2.0 * (av2y + av3y)) * {sixth}",
+        f"    dvz = (av1z + av4z + 2.0 * (av2z + av3z)) * {sixth}",
+        f"    px = px + {h!r} * vx + {h * h / 6.0!r} * (av1x + av2x + av3x)",
+        f"    py = py + {h!r} * vy + {h * h / 6.0!r} * (av1y + av2y + av3y)",
+        f"    pz = pz + {h!r} * vz + {h * h / 6.0!r} * (av1z + av2z + av3z)",
+        f"    vx = vx + {h!r} * dvx; vy = vy + {h!r} * dvy; vz = vz + {h!r} * dvz",
+    ]
+    for c in "wxyz":
+        body.append(f"    q{c} = q{c} + {h / 12.0!r} * (aq1{c} + aq4{c} + 2.0 * (aq2{c} + aq3{c}))")
+    for c in "xyz":
+        body.append(f"    w{c}_ = w{c}_ + {h / 6.0!r} * (aw1{c} + aw4{c} + 2.0 * (aw2{c} + aw3{c}))")
+    body += [
+        "    s = 1.0 / sqrt(qw * qw + qx * qx + qy * qy + qz * qz)",
+        "    qw = qw * s; qx = qx * s; qy = qy * s; qz = qz * s",
+        f"    {tup(o)} = {tup([f'e{i}' for i in range(n)])}",
+    ]
+    if load_names:
+        body.append(f"    {', '.join(x.format(p='S') for x in load_names)} = "
+                    f"{', '.join(x.format(p='E') for x in load_names)}")
+    # the battery delivers the rotors' power at the end speeds (Battery.update)
+    body += ["    if not lo <= soc < hi:",
+             "        lo, hi, oa, ob = segment(soc)",
+             "    ocv = oa + ob * soc",
+             f"    power = {p_coef!r} * cubes",
+             "    if power <= 0.0:",
+             "        v = ocv; i = 0.0"]
+    if r_int == 0.0:
+        body += ["    else:", "        v = ocv; i = power / ocv"]
+    else:
+        body += ["    else:",
+                 f"        disc = ocv * ocv - {4.0 * r_int!r} * power",
+                 "        v = 0.5 * (ocv + sqrt(disc)) if disc > 0.0 else 0.5 * ocv",
+                 f"        i = (ocv - v) / {r_int!r}"]
+    body += [f"    soc = soc - i * {h!r} * {per_c!r}",
+             "    if soc < 0.0:",
+             "        soc = 0.0",
+             "    if pz > 0.0:",
+             "        touched = True",
+             "        break"]
+    body += rot(("qw", "qx", "qy", "qz"))
+    if sums:
+        body += [f"    az = dvz - {G!r}",
+                 "    fbx = r00 * dvx + r10 * dvy + r20 * az",
+                 "    fby = r01 * dvx + r11 * dvy + r21 * az",
+                 "    fbz = r02 * dvx + r12 * dvy + r22 * az",
+                 "    swx += wx_; swy += wy_; swz += wz_; sfx += fbx; sfy += fby; sfz += fbz",
+                 "    " + "; ".join(f"so{i} += o{i}" for i in range(n))]
+    L += ["    " + line for line in body]
+    ret_sums = (f"(swx, swy, swz, sfx, sfy, sfz, {', '.join(f'so{i}' for i in range(n))}, "
+                "fbx, fby, fbz)") if sums else "None"
+    L += ["    return (k, (px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx_, wy_, wz_),",
+          f"            ({tup(o)}), (dvx, dvy, dvz), soc, v, i, lo, hi, oa, ob, touched,",
+          f"            {ret_sums})"]
+    source = "\n".join(L) + "\n"
+    namespace = {"sqrt": math.sqrt, "segment": segment}
+    exec(compile(source, f"<flight {airframe.name}>", "exec"), namespace)
+    fn = namespace["run"]
     fn.source = source
     return fn

@@ -245,6 +245,11 @@ class Disturbances:
         self.pulses = tuple(sorted(pulses, key=lambda d: d.start))
         self._end = max((d.start + d.duration for d in self.pulses), default=-math.inf)
 
+    @property
+    def end(self) -> float:
+        """Time (s) from which no pulse is active any more (−inf without pulses)."""
+        return self._end
+
     def __bool__(self) -> bool:
         return bool(self.pulses)
 

@@ -29,7 +29,7 @@ from mavhil.airframe import G, Airframe
 from mavhil.geometry import IDENTITY, quat_rotate_inv
 from mavhil.measurements import AttitudeSample, BatterySample, ImuSample, SensorFrame
 from sitl.battery import Battery
-from sitl.dynamics import Dynamics
+from sitl.dynamics import Dynamics, make_flight
 from sitl.environment import ConstantWind, Disturbance, Disturbances, NoWind, Wind
 from sitl.ground import GroundContact, level
 from sitl.motors import Motors
@@ -125,6 +125,16 @@ class Plant:
         self._power_coef = airframe.k_Q / airframe.battery.efficiency  # W per (rad/s)³
         self._tilting = airframe.tilting and airframe.tilt is not None
         self._tilt_fixed = tuple(r.tilt_axis is None for r in airframe.rotors)
+        # the fused flight loop (sitl/dynamics.py make_flight) for the common case: fixed
+        # rotors, open-loop motors, steady air, no pending disturbance, airborne
+        self._batch_sensors = getattr(sensors, "accumulate_steps", None)
+        self._flight = None
+        if not airframe.tilting and self._static_wind is not None:
+            self._flight = make_flight(airframe, self.dt, rotor_gyro=rotor_gyro,
+                                       wind_w=self._static_wind, sums=sensors is not None,
+                                       segment=self.battery.segment)
+        self._disturbed_until = (self.disturbances.end if self._has_disturbances
+                                 else -math.inf)
         self._steps = 0
         self.t = 0.0
         self._a_w: Vec3 = (0.0, 0.0, 0.0)
@@ -207,6 +217,50 @@ class Plant:
 
     def step(self) -> None:
         """One physics step of ``dt`` seconds."""
+        self._run(1)
+
+    def _run(self, n: int) -> None:
+        """n physics steps: through the fused flight loop while it applies, else one by one."""
+        while n > 0:
+            if (self._flight is not None and self.motors._open and not self.ground.on_ground
+                    and self.t >= self._disturbed_until):
+                n -= self._fly(n if self._batch_sensors is not None or self.sensors is None
+                               else 1)
+            else:
+                self._step()
+                n -= 1
+
+    def _fly(self, n: int) -> int:
+        """Up to n steps of the fused loop (see ``make_flight``); returns the steps taken."""
+        b = self.battery
+        (k, y, omega, a_w, b.soc, b.voltage, b.current, b._lo, b._hi, b._a, b._b, touched,
+         sums) = self._flight(n, self._y, self._omega, self.motors._base, b.soc, b.voltage,
+                              b._lo, b._hi, b._a, b._b)
+        self._steps += k
+        self.t = t = self._steps * self.dt
+        self._omega = list(omega)
+        self._l_next = None
+        if touched:
+            y = self.ground.touchdown(t, y)
+            a_w = (0.0, 0.0, 0.0)
+        self._y = y
+        self._a_w = a_w
+        sensors = self.sensors
+        if sensors is not None:
+            done = k - 1 if touched else k
+            if done > 0:
+                nr = self.n
+                if self._batch_sensors is not None:
+                    self._batch_sensors(done, sums[0:3], sums[3:6], sums[6:6 + nr],
+                                        (y[10], y[11], y[12]), sums[6 + nr:], omega)
+                else:  # done == 1: the sums are that step's values
+                    sensors.accumulate((y[10], y[11], y[12]), sums[6 + nr:], omega)
+            if touched:
+                sensors.accumulate((y[10], y[11], y[12]), self._specific_force(), omega)
+        return k
+
+    def _step(self) -> None:
+        """One physics step along the general path (any airframe, wind and disturbance)."""
         h = self.dt
         t = self.t
         y = self._y
@@ -274,8 +328,7 @@ class Plant:
 
     def advance(self, duration: float) -> None:
         """Run ``round(duration / dt)`` physics steps."""
-        for _ in range(self._steps_for(duration)):
-            self.step()
+        self._run(self._steps_for(duration))
 
     def _steps_for(self, duration: float) -> int:
         if not (math.isfinite(duration) and duration >= 0.0):
@@ -287,9 +340,7 @@ class Plant:
         n = self._steps_for(frame_dt)
         if n < 1:
             raise ValueError(f"frame_dt {frame_dt!r} s is shorter than one physics step")
-        step = self.step
-        for _ in range(n):
-            step()
+        self._run(n)
         truth = self.truth()
         if self.sensors is not None:
             return self.sensors.sample(truth)

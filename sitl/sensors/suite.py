@@ -137,6 +137,24 @@ class SensorSuite:
         self._last_f = f_b
         self._last_speeds = rotor_speeds
 
+    def accumulate_steps(self, n: int, omega_sum: Sequence[float], f_sum: Sequence[float],
+                         speed_sums: Sequence[float], omega_b: Sequence[float],
+                         f_b: Sequence[float], rotor_speeds: Sequence[float]) -> None:
+        """Add n ≥ 1 physics steps at once: their sums of ω_b, f_b and Ω_i, and the last
+        step's values. The same as n ``accumulate`` calls (sums grouped differently)."""
+        s = self._sums
+        s[0] += omega_sum[0]
+        s[1] += omega_sum[1]
+        s[2] += omega_sum[2]
+        s[3] += f_sum[0]
+        s[4] += f_sum[1]
+        s[5] += f_sum[2]
+        self._speed_sums = list(map(add, self._speed_sums, speed_sums))
+        self._n += n
+        self._last_omega = omega_b
+        self._last_f = f_b
+        self._last_speeds = rotor_speeds
+
     def sample(self, truth: Truth) -> SensorFrame:
         """The frame's readings at plant time truth.t (s); resets the running sums."""
         t = truth.t

@@ -17,10 +17,10 @@ import numpy as np
 
 from mavhil.geometry import euler_to_quat, quat_log, quat_mul, quat_conj, quat_rotate, \
     quat_rotate_inv
+from companion.estimators.base import DEFAULT_MAG_NED as MAG_NED  # the filters' default field
 from mavhil.measurements import BaroSample, GpsSample, ImuSample, RangeSample, SensorFrame
 
 G = 9.80665
-MAG_NED = (2.1e-5, 0.07e-5, 4.3e-5)
 
 
 @dataclass(frozen=True)

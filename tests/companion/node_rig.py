@@ -1,0 +1,286 @@
+"""Test rigs for the companion: the flight stack in a closed loop with the plant (no I/O), and
+the whole CompanionNode between an in-process plant endpoint and a pymavlink ground station.
+
+Closed loop (:func:`fly_stack`): ``sitl.plant.Plant`` with a ``SensorSuite`` (noise on, seeded),
+one ``SensorFrame`` per 20 ms, ``FlightStack.step`` on it, and the commands applied to the
+plant 40 ms (two frames) after the sample they answer — the 50 Hz link with 20 ms each way.
+
+Node rig (:class:`NodeRig`): the plant's ``PlantEndpoint`` (radio 20 ms each way) stepped in
+lockstep by the test; its frames go over real UDP on 127.0.0.1 ephemeral ports to the node's
+vehicle link, the node's setpoints come back the same way; a pymavlink ``mavutil`` client plays
+the ground station on the node's GCS link. The node's wall clock is the plant clock, so the
+failsafe timers count plant time and every run is deterministic and needs no sleeps. Every loop
+is bounded; ``close()`` closes every socket.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
+from pymavlink import mavutil
+
+from companion.flight import FlightConfig, FlightStack, PilotCommand
+from companion.modes import Mode, ModeConfig, Supervisor
+from companion.node import CompanionNode
+from mavhil.airframe import load_airframe
+from mavhil.link import Codec, open_link
+from sitl.endpoint import PlantEndpoint
+from sitl.plant import InitialState, Plant
+from sitl.radio import ChannelConfig, Radio
+from sitl.sensors.config import SensorConfig
+from sitl.sensors.suite import SensorSuite
+from sitl.state import ActuatorCommand
+
+AIRFRAME = "quad-1250"
+FRAME_DT = 0.02
+
+
+def tilt_deg(q) -> float:
+    """Angle between body z and world z (deg): arccos(1 − 2(q1² + q2²))."""
+    c = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+# ---------------------------------------------------------------- in-process closed loop
+
+
+@dataclass
+class Flight:
+    t: list = field(default_factory=list)
+    truth: list = field(default_factory=list)
+    out: list = field(default_factory=list)
+
+
+def make_plant(seed: int = 1, initial: InitialState | None = None):
+    af = load_airframe(AIRFRAME)
+    cfg = SensorConfig()
+    suite = SensorSuite(af, cfg, np.random.default_rng(seed))
+    return af, cfg, Plant(af, sensors=suite, initial=initial)
+
+
+def fly_stack(controller: str, modes, seconds: float, *, pilot=PilotCommand(),
+              initial: InitialState | None = None, seed: int = 1,
+              estimator: str = "complementary", delay_frames: int = 2) -> tuple[FlightStack, Flight]:
+    """Fly ``FlightStack`` around the plant; ``modes(k)`` (or a Mode) per frame k, ``pilot``
+    a PilotCommand or ``pilot(k)``."""
+    af, cfg, plant = make_plant(seed, initial)
+    stack = FlightStack(af, FlightConfig(controller=controller, estimator=estimator),
+                        mag_w=cfg.mag.earth_field())
+    stack.latency = delay_frames * FRAME_DT
+    pending: list[ActuatorCommand] = []
+    log = Flight()
+    for k in range(int(round(seconds / FRAME_DT))):
+        frame = plant.frame(FRAME_DT)
+        mode = modes(k) if callable(modes) else modes
+        cmd = pilot(k) if callable(pilot) else pilot
+        out = stack.step(frame, mode, cmd, FRAME_DT)
+        pending.append(ActuatorCommand(out.commands, (), mode != Mode.DISARMED))
+        if len(pending) > delay_frames:
+            plant.set_command(pending.pop(0))
+        log.t.append(plant.t)
+        log.truth.append(plant.truth())
+        log.out.append(out)
+    return stack, log
+
+
+# ---------------------------------------------------------------- the node over UDP
+
+
+class NodeRig:
+    """Plant endpoint ⇄ UDP ⇄ CompanionNode ⇄ UDP ⇄ pymavlink GCS, stepped by the test."""
+
+    def __init__(self, controller: str = "quaternion", *, output: str = "motors",
+                 params_path: str | None = None, modes: ModeConfig | None = None,
+                 initial: InitialState | None = None, seed: int = 3,
+                 latency_s: float = 0.02):
+        self._closers = []
+        try:
+            self._open(controller, output, params_path, modes, initial, seed, latency_s)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, controller, output, params_path, modes, initial, seed, latency_s):
+        af, cfg, self.plant = make_plant(seed, initial)
+        rng = np.random.default_rng(seed + 100)
+        radio = Radio(ChannelConfig(latency_s=latency_s), ChannelConfig(latency_s=latency_s), rng)
+        self.ep = PlantEndpoint(self.plant, radio, Codec(1, 1))
+        self.vehicle = self._keep(open_link("udpin:127.0.0.1:0", source_system=1,
+                                            source_component=191, timesync_period_s=None))
+        self.node_gcs = self._keep(open_link("udpin:127.0.0.1:0", source_system=1,
+                                             source_component=1, timesync_period_s=None))
+        vport = self.vehicle.local_address[1]
+        gport = self.node_gcs.local_address[1]
+        self.plant_link = self._keep(open_link(f"udpout:127.0.0.1:{vport}", source_system=1,
+                                               source_component=1, timesync_period_s=None))
+        self.gcs = self._keep(mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{gport}", source_system=255, source_component=190,
+            dialect="common"))
+        self._peek = Codec(0, 0)
+        self.wall = 0.0
+        stack = FlightStack(af, FlightConfig(controller=controller), mag_w=cfg.mag.earth_field())
+        self.node = CompanionNode(self.vehicle, self.node_gcs, stack,
+                                  Supervisor(modes or ModeConfig()), output=output,
+                                  params_path=params_path, wall=lambda: self.wall)
+        self.setpoints: list = []  # (plant time received, message) of every setpoint
+        self.gcs_msgs: list = []  # every message the GCS received
+        self.pilot = (0, 0, 0, 0)  # MANUAL_CONTROL x, y, z, r sent every frame
+        self.gcs_alive = True
+        self.vehicle_alive = True
+
+    def _keep(self, closable):
+        self._closers.append(closable)
+        return closable
+
+    def close(self) -> None:
+        for c in reversed(self._closers):
+            try:
+                c.close()
+            except Exception:
+                pass
+        self._closers.clear()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------ stepping
+
+    def frame(self) -> None:
+        """One 20 ms frame: the GCS talks (if alive), the plant samples and runs, the node
+        answers each IMU frame, the answer enters the plant's down channel."""
+        if self.gcs_alive:
+            self.gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                                        mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self.gcs.mav.manual_control_send(1, *self.pilot, 0)
+        ep = self.ep
+        if self.vehicle_alive:
+            ep.frame()
+        t_next = ep.t + ep.frame_period
+        while ep.t < t_next - 1e-9:
+            deliveries = ep.advance_to(t_next, stop_at_frame=True)
+            self.wall = ep.t
+            if not self.vehicle_alive:
+                continue
+            for d in deliveries:
+                self.plant_link.send_bytes(d.data)
+            if any(d.frame_usec is not None for d in deliveries):
+                self._node_answers()
+        self.wall = ep.t
+        self.node.poll(0.0)  # housekeeping at the frame's end (heartbeats, failsafe timers)
+        self.drain_gcs()
+
+    def frames(self, n: int) -> None:
+        for _ in range(n):
+            self.frame()
+
+    def _node_answers(self) -> None:
+        node = self.node
+        before = node.stats.frames + node.stats.stale_frames
+        for _ in range(50):  # bounded: loopback datagrams are there within a poll or two
+            node.poll(0.1)
+            if node.stats.frames + node.stats.stale_frames > before:
+                break
+        else:
+            raise AssertionError("the node did not take the sensor frame")
+        if node.supervisor.vehicle_failsafe:
+            return
+        self._read_setpoints(wait=0.5)
+
+    def _read_setpoints(self, wait: float) -> int:
+        tr = self.plant_link.transport
+        got = 0
+        chunks = tr.read()
+        if not chunks and wait > 0:
+            ready, _, _ = select.select([tr.fileno()], [], [], wait)
+            if ready:
+                chunks = tr.read()
+        for data in chunks:
+            self.ep.receive(data, self.ep.t)
+            for msg in self._peek.decode(data):
+                if msg.get_type() in ("HIL_ACTUATOR_CONTROLS", "SET_ATTITUDE_TARGET"):
+                    self.setpoints.append((self.ep.t, msg))
+                    got += 1
+        return got
+
+    def poll_node(self, rounds: int = 5) -> None:
+        """Let the node read the GCS without a new sensor frame (bounded)."""
+        for _ in range(rounds):
+            self.node.poll(0.02)
+        self._read_setpoints(wait=0.0)
+        self.drain_gcs()
+
+    def drain_gcs(self) -> list:
+        new = []
+        for _ in range(10000):
+            m = self.gcs.recv_match(blocking=False)
+            if m is None:
+                break
+            if m.get_type() != "BAD_DATA":
+                new.append(m)
+        self.gcs_msgs.extend(new)
+        return new
+
+    # ------------------------------------------------------------ GCS helpers
+
+    def command(self, cmd: int, *params: float, wait_frames: int = 0):
+        """COMMAND_LONG from the GCS; returns the COMMAND_ACK for it (None if none came)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        mark = len(self.gcs_msgs)
+        self.gcs.mav.command_long_send(1, 1, cmd, 0, *p)
+        for _ in range(max(1, wait_frames) if wait_frames else 1):
+            if wait_frames:
+                self.frame()
+            else:
+                self.poll_node()
+            ack = self.ack_since(mark, cmd)
+            if ack is not None:
+                return ack
+        return self.ack_since(mark, cmd)
+
+    def ack_since(self, mark: int, cmd: int):
+        for m in self.gcs_msgs[mark:]:
+            if m.get_type() == "COMMAND_ACK" and m.command == cmd:
+                return m
+        return None
+
+    def texts(self, since: int = 0) -> list[str]:
+        return [m.text for m in self.gcs_msgs[since:] if m.get_type() == "STATUSTEXT"]
+
+    def heartbeats(self, since: int = 0) -> list:
+        return [m for m in self.gcs_msgs[since:] if m.get_type() == "HEARTBEAT"]
+
+    def frames_until(self, predicate, max_frames: int) -> int:
+        """Run frames until ``predicate()``; the number run (AssertionError if never)."""
+        for k in range(max_frames):
+            if predicate():
+                return k
+            self.frame()
+        if predicate():
+            return max_frames
+        raise AssertionError(f"condition not met within {max_frames} frames")
+
+    def altitude(self) -> float:
+        return -self.plant.truth().p_w[2]
+
+    def converge(self, max_frames: int = 200) -> int:
+        return self.frames_until(lambda: self.node._out is not None and
+                                 self.node._out.estimate.health.converged, max_frames)
+
+    def take_off(self, altitude: float = 2.0, max_frames: int = 400) -> None:
+        self.converge()
+        ack = self.command(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude)
+        assert ack is not None and ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED, \
+            self.texts()
+        self.frames_until(lambda: self.altitude() > 0.9 * altitude, max_frames)
+
+
+__all__ = ["NodeRig", "fly_stack", "make_plant", "tilt_deg", "Flight", "Mode", "PilotCommand",
+           "InitialState", "ModeConfig"]

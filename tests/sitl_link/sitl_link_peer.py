@@ -1,0 +1,304 @@
+"""An independent MAVLink peer for the plant-endpoint tests, and a way to run ``mavhil sitl``.
+
+The peer is pymavlink alone: its own ``MAVLink`` object packs, signs and parses (nothing from
+mavhil.link), on a raw UDP socket bound to 127.0.0.1 on an ephemeral port, on the master side
+of a pty, or on bytes handed over by hand (the pure PlantEndpoint). The plant is built exactly
+as ``mavhil sitl`` builds it, from its flags (sitl/cli.py ``add_arguments``/``settings``/
+``build``), and runs in a thread that every test stops and joins, even on failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import select
+import socket
+import threading
+import time
+
+import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink is imported)
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mavhil.airframe import load_airframe
+
+M = mavlink2
+PLANT = (1, 1)  # sysid, compid of the plant on the vehicle link
+COMPANION = (1, 191)
+
+
+class _Sink:
+    def __init__(self):
+        self.buf = bytearray()
+
+    def write(self, b) -> None:
+        self.buf.extend(b)
+
+
+class PeerCodec:
+    """pymavlink's own MAVLink 2 packing and parsing (with its signing when given a key)."""
+
+    def __init__(self, sysid: int = COMPANION[0], compid: int = COMPANION[1],
+                 key: bytes | None = None, link_id: int = 0):
+        self._sink = _Sink()
+        self.mav = M.MAVLink(self._sink, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        if key is not None:
+            self.mav.signing.secret_key = key
+            self.mav.signing.link_id = link_id
+            self.mav.signing.sign_outgoing = True
+            # 10 µs units since 2015-01-01 (the spec's signing epoch)
+            self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
+
+    def pack(self, msg) -> bytes:
+        """Wire bytes of ``msg`` (next sequence number; signed if keyed)."""
+        self.mav.send(msg)
+        out = bytes(self._sink.buf)
+        self._sink.buf.clear()
+        return out
+
+    def parse(self, data: bytes) -> list:
+        """Messages pymavlink accepts from ``data`` (BAD_DATA dropped)."""
+        msgs = self.mav.parse_buffer(data) or []
+        return [m for m in msgs if m.get_type() != "BAD_DATA"]
+
+
+def hover_u(airframe_name: str = "quad-1250", v_batt: float | None = None) -> float:
+    """The motor command that holds the airframe's hover speed at ``v_batt`` (default: the
+    nominal voltage)."""
+    af = load_airframe(airframe_name)
+    v = af.battery.nominal_v
+    return af.motor.command(af.hover_omega() / af.motor.gain, v_batt or v, v)
+
+
+class Hover:
+    """Answers each HIGHRES_IMU with the hover command at the last BATTERY_STATUS voltage (what
+    a companion without a controller would send)."""
+
+    def __init__(self, peer, airframe_name: str = "quad-1250", n: int = 4):
+        self.peer, self.name, self.n = peer, airframe_name, n
+        self.u = hover_u(airframe_name)
+        self.answered: list[int] = []
+
+    def command(self, m, msgs) -> list:
+        for b in msgs:
+            if b.get_type() == "BATTERY_STATUS":
+                volts = sum(v for v in b.voltages if v != 65535) * 1e-3
+                self.u = hover_u(self.name, volts)
+        self.answered.append(m.time_usec)
+        return [actuators(self.peer.codec, m.time_usec, [self.u] * self.n)]
+
+    def __call__(self, m, msgs) -> None:
+        self.peer.send_bytes(b"".join(self.peer.codec.pack(x) for x in self.command(m, msgs)))
+
+
+def actuators(codec: PeerCodec, time_usec: int, motors, armed: bool = True, n: int = 16):
+    controls = list(motors) + [0.0] * (n - len(motors))
+    return codec.mav.hil_actuator_controls_encode(
+        time_usec, controls, M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0, 0)
+
+
+class UdpPeer:
+    """A raw UDP socket on 127.0.0.1 (ephemeral port) speaking pymavlink; replies go to whoever
+    sent the last datagram (as a companion's udpin does)."""
+
+    def __init__(self, key: bytes | None = None):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.port = self.sock.getsockname()[1]
+        self.codec = PeerCodec(key=key)
+        self.source = None
+        self.bytes_in = 0
+
+    @property
+    def address(self) -> str:
+        return f"udpout:127.0.0.1:{self.port}"
+
+    def recv(self, timeout: float) -> list[tuple[bytes, list]]:
+        """Datagrams ready within ``timeout`` s, each with the messages parsed from it."""
+        out = []
+        ready, _, _ = select.select([self.sock], [], [], timeout)
+        if not ready:
+            return out
+        for _ in range(256):
+            try:
+                data, src = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                break
+            self.source = src
+            self.bytes_in += len(data)
+            out.append((data, self.codec.parse(data)))
+        return out
+
+    def send_bytes(self, data: bytes) -> None:
+        assert self.source is not None, "no datagram from the plant yet"
+        self.sock.sendto(data, self.source)
+
+    def send(self, msg) -> bytes:
+        data = self.codec.pack(msg)
+        self.send_bytes(data)
+        return data
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class PtyPeer:
+    """The master side of a pty pair; the plant opens the slave as ``DEVICE,BAUD``."""
+
+    def __init__(self):
+        self.master, slave = os.openpty()
+        self.device = os.ttyname(slave)
+        self._slave = slave  # held open until the plant has opened its own
+        os.set_blocking(self.master, False)
+        self.codec = PeerCodec()
+        self.bytes_in = 0
+
+    def release_slave(self) -> None:
+        if self._slave is not None:
+            os.close(self._slave)
+            self._slave = None
+
+    def recv(self, timeout: float) -> list[tuple[bytes, list]]:
+        ready, _, _ = select.select([self.master], [], [], timeout)
+        if not ready:
+            return []
+        out = []
+        for _ in range(64):
+            try:
+                data = os.read(self.master, 65536)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # EIO: the slave side is closed
+                break
+            if not data:
+                break
+            self.bytes_in += len(data)
+            out.append((data, self.codec.parse(data)))
+        return out
+
+    def send(self, msg) -> bytes:
+        data = self.codec.pack(msg)
+        os.write(self.master, data)
+        return data
+
+    def close(self) -> None:
+        self.release_slave()
+        os.close(self.master)
+
+
+class TruthSocket:
+    """Receives the ``--truth`` stream (HIL_STATE_QUATERNION) with pymavlink."""
+
+    def __init__(self):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.codec = PeerCodec(255, 1)
+
+    @property
+    def address(self) -> str:
+        return f"udpout:127.0.0.1:{self.sock.getsockname()[1]}"
+
+    def drain(self) -> list:
+        out = []
+        for _ in range(100_000):
+            try:
+                data, _ = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                break
+            out.extend(self.codec.parse(data))
+        return out
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def build_sitl(argv: list[str]):
+    """The objects ``mavhil sitl ARGV`` runs (sitl/cli.py ``build``)."""
+    from sitl import cli
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    return cli.build(cli.settings(parser.parse_args(argv)))
+
+
+class Running:
+    """The SitlServer of a built sitl, run in a thread; ``finish()`` stops, joins and closes it
+    and re-raises whatever the thread raised."""
+
+    def __init__(self, sitl):
+        self.sitl = sitl
+        self.error: BaseException | None = None
+        self.stats = None
+        self.thread = threading.Thread(target=self._run, name="sitl-server", daemon=True)
+
+    def _run(self) -> None:
+        try:
+            self.stats = self.sitl.server.run()
+        except BaseException as exc:  # noqa: BLE001  (re-raised in the test's thread)
+            self.error = exc
+
+    def start(self) -> "Running":
+        self.thread.start()
+        return self
+
+    @property
+    def alive(self) -> bool:
+        return self.thread.is_alive()
+
+    def wait(self, timeout: float) -> None:
+        self.thread.join(timeout)
+
+    def finish(self) -> None:
+        self.sitl.server.stop()
+        self.thread.join(10.0)
+        self.sitl.close()
+        assert not self.thread.is_alive(), "the sitl server thread did not stop"
+        if self.error is not None:
+            raise self.error
+
+
+@contextlib.contextmanager
+def sitl_running(argv: list[str], setup=None):
+    """Build ``mavhil sitl ARGV``, apply ``setup(sitl)``, run it in a thread; always ended."""
+    sitl = build_sitl(argv)
+    try:
+        if setup is not None:
+            setup(sitl)
+    except BaseException:
+        sitl.close()
+        raise
+    run = Running(sitl).start()
+    try:
+        yield run
+    finally:
+        run.finish()
+
+
+def serve_frames(peer, run: Running, answer, *, max_frames: int, max_polls: int = 20_000,
+                 timeout: float = 0.2):
+    """Receive datagrams until the server ends or ``max_frames`` HIGHRES_IMU arrived; ``answer
+    (msg, msgs)`` (the IMU and every message of its datagram) is called for every HIGHRES_IMU (it may send). Returns [(data, msgs)]."""
+    got = []
+    frames = 0
+    for _ in range(max_polls):  # bounded: each poll waits at most ``timeout``
+        if frames >= max_frames or (not run.alive and not got_pending(peer)):
+            break
+        for data, msgs in peer.recv(timeout):
+            got.append((data, msgs))
+            for m in msgs:
+                if m.get_type() == "HIGHRES_IMU":
+                    frames += 1
+                    answer(m, msgs)
+    return got
+
+
+def got_pending(peer) -> bool:
+    fd = peer.sock if hasattr(peer, "sock") else peer.master
+    ready, _, _ = select.select([fd], [], [], 0.0)
+    return bool(ready)
+
+
+def of_type(got, kind: str) -> list:
+    return [m for _, msgs in got for m in msgs if m.get_type() == kind]

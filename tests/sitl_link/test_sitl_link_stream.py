@@ -1,0 +1,175 @@
+"""`mavhil sitl` against an independent pymavlink peer on UDP: the 50 Hz sensor stream, hover
+against the truth stream, and the loop latency the plant and the peer measure."""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+import pytest
+
+from sitl_link_peer import Hover, TruthSocket, UdpPeer, of_type, serve_frames, sitl_running
+
+def _airborne(sitl, altitude: float = 10.0) -> None:
+    sitl.endpoint.plant.set_state(p_w=(0.0, 0.0, -altitude))
+
+
+class _HoverTimesync(Hover):
+    """Hover, plus a TIMESYNC request on the answers numbered in ``at``, with ts1 = the sample
+    time (ns) of the frame being answered."""
+
+    def __init__(self, peer, at=()):
+        super().__init__(peer)
+        self.at = set(at)
+
+    def command(self, m, msgs):
+        out = super().command(m, msgs)
+        if len(self.answered) - 1 in self.at:
+            out.append(self.peer.codec.mav.timesync_encode(0, m.time_usec * 1000))
+        return out
+
+
+def test_lockstep_stream_is_50hz_and_time_steps_20000_us():
+    peer = UdpPeer()
+    try:
+        with sitl_running(["--link", peer.address, "--clock", "lockstep", "--duration-s", "2",
+                           "--quiet"]) as run:
+            got = serve_frames(peer, run, Hover(peer), max_frames=200)
+            run.wait(10.0)
+        imu = of_type(got, "HIGHRES_IMU")
+        times = [m.time_usec for m in imu]
+        assert len(times) == 100  # 2 s of plant time at 50 Hz
+        assert times[0] == 0
+        assert all(b - a == 20000 for a, b in zip(times, times[1:]))
+        # every frame is one datagram that starts with its HIGHRES_IMU
+        assert all(msgs and msgs[0].get_type() == "HIGHRES_IMU" for _, msgs in got
+                   if any(m.get_type() == "HIGHRES_IMU" for m in msgs))
+        f = imu[10].fields_updated
+        assert f & 0b111 == 0b111 and f & (0b111 << 3) and f & (0b111 << 6)  # acc, gyro, mag
+        assert f & (1 << 9)  # abs pressure
+        # the on-board AHRS reports from its first update on: every frame after the first,
+        # stamped with the frame's time
+        pairs = [(msgs[0].time_usec, m.time_boot_ms) for _, msgs in got for m in msgs
+                 if m.get_type() == "ATTITUDE_QUATERNION"]
+        assert len(pairs) >= 99 and all(t == ms * 1000 for t, ms in pairs)
+        beats = of_type(got, "HEARTBEAT")
+        assert len(beats) == 2 and beats[0].type == 2  # 1 Hz, MAV_TYPE_QUADROTOR
+        assert {"DISTANCE_SENSOR", "BATTERY_STATUS", "RAW_RPM", "RADIO_STATUS"} <= \
+            {m.get_type() for _, msgs in got for m in msgs}
+        assert run.stats.lockstep_timeouts == 0
+    finally:
+        peer.close()
+
+
+@pytest.mark.parametrize("up_ms,down_ms", [(20, 20), (30, 10), (0, 0), (7, 5)])
+def test_lockstep_loop_latency_is_exact_for_plant_and_peer(up_ms, down_ms):
+    peer = UdpPeer()
+    try:
+        argv = ["--link", peer.address, "--clock", "lockstep", "--duration-s", "3",
+                "--up-latency-ms", str(up_ms), "--down-latency-ms", str(down_ms), "--quiet"]
+        with sitl_running(argv, setup=_airborne) as run:
+            got = serve_frames(peer, run, _HoverTimesync(peer, at=(20, 60, 100)),
+                               max_frames=200)
+            run.wait(10.0)
+        loop = (up_ms + down_ms) * 1e-3
+        ep = run.sitl.endpoint.stats
+        # the plant: every setpoint applied exactly up + down after the sample it answers
+        assert ep.commands_applied >= 140
+        assert ep.latencies and all(abs(x - loop) < 1e-9 for x in ep.latencies)
+        # the peer: TIMESYNC tc1 is the plant time its request was delivered; ts1 the sample
+        # time of the frame it answered, so tc1 − ts1 is the loop latency
+        replies = [m for m in of_type(got, "TIMESYNC") if m.tc1 != 0]
+        assert len(replies) == 3
+        for m in replies:
+            assert abs((m.tc1 - m.ts1) - loop * 1e9) < 1e3
+        # and the plant's own report, NAMED_VALUE_FLOAT loop_ms
+        reports = [m.value for m in of_type(got, "NAMED_VALUE_FLOAT") if m.name == "loop_ms"]
+        assert reports and all(v == pytest.approx((up_ms + down_ms), abs=1e-6)
+                               for v in reports[1:])
+    finally:
+        peer.close()
+
+
+def test_hover_commands_keep_the_truth_stream_level():
+    peer, truth = UdpPeer(), TruthSocket()
+    try:
+        argv = ["--link", peer.address, "--clock", "lockstep", "--duration-s", "4",
+                "--latency-ms", "20", "--truth", truth.address, "--quiet"]
+        states = []
+        with sitl_running(argv, setup=_airborne) as run:
+            hover = Hover(peer)
+
+            def answer_and_watch(m, msgs):
+                hover(m, msgs)
+                states.extend(truth.drain())
+            serve_frames(peer, run, answer_and_watch, max_frames=400)
+            run.wait(10.0)
+        states.extend(truth.drain())
+        hsq = [m for m in states if m.get_type() == "HIL_STATE_QUATERNION"]
+        assert len(hsq) == 200  # one per frame
+        alt0 = hsq[0].alt
+        for m in hsq:
+            w, x, y, z = m.attitude_quaternion
+            tilt = 2.0 * math.asin(min(1.0, math.hypot(x, y)))
+            assert tilt < math.radians(0.5)
+            assert abs(m.rollspeed) < 0.01 and abs(m.pitchspeed) < 0.01
+            assert abs(m.vx) <= 1 and abs(m.vy) <= 1  # cm/s
+        # the motors idle until the first command lands (40 ms), then hover holds the vertical
+        # speed that start-up left (drag slowly takes it away): no vertical acceleration
+        vz = [m.vz for m in hsq[50:]]  # cm/s, from 1 s on
+        assert max(abs(v) for v in vz) < 150 and max(vz) - min(vz) < 30
+        assert abs(hsq[-1].alt - alt0) < 5000  # mm over 4 s
+        local = [m for m in states if m.get_type() == "LOCAL_POSITION_NED"]
+        assert local and abs(local[-1].z - (alt0 - hsq[-1].alt) * 1e-3 + 10.0) < 0.05
+        assert run.sitl.endpoint.plant.events == []  # no touchdown, no crash
+    finally:
+        peer.close()
+        truth.close()
+
+
+def test_realtime_latency_within_2ms_for_plant_and_peer():
+    """Real time: the plant's measured loop latency and the peer's own measurement, from
+    TIMESYNC: tc1 is the plant time the request was delivered, and the reply rides in the frame
+    sampled at t_j (its HIGHRES_IMU), so RTT − (t_j − tc1) = up + down latency."""
+    peer = UdpPeer()
+    up_ms, down_ms = 15, 10
+    try:
+        argv = ["--link", peer.address, "--clock", "realtime", "--duration-s", "1.5",
+                "--up-latency-ms", str(up_ms), "--down-latency-ms", str(down_ms), "--quiet"]
+        pending: dict[int, float] = {}
+        samples: list[float] = []
+        with sitl_running(argv, setup=_airborne) as run:
+            hover = Hover(peer)
+
+            def answer(m, got):
+                msgs = hover.command(m, got)
+                if m.time_usec % 100_000 == 0:
+                    ts1 = m.time_usec * 1000
+                    msgs.append(peer.codec.mav.timesync_encode(0, ts1))
+                    pending[ts1] = time.monotonic()
+                peer.send_bytes(b"".join(peer.codec.pack(x) for x in msgs))
+
+            for _ in range(2000):
+                if not run.alive:
+                    break
+                for data, msgs in peer.recv(0.1):
+                    now = time.monotonic()
+                    imu = [m for m in msgs if m.get_type() == "HIGHRES_IMU"]
+                    for m in msgs:
+                        if m.get_type() == "TIMESYNC" and m.tc1 and m.ts1 in pending and imu:
+                            rtt = now - pending.pop(m.ts1)
+                            waited = imu[0].time_usec * 1e-6 - m.tc1 * 1e-9
+                            samples.append(rtt - waited)
+                    for m in imu:
+                        answer(m, msgs)
+            run.wait(10.0)
+        loop = (up_ms + down_ms) * 1e-3
+        lat = run.sitl.endpoint.stats.latencies
+        assert len(lat) >= 50
+        assert abs(statistics.median(lat) - loop) <= 2e-3
+        assert min(lat) >= loop - 1e-9  # never faster than the radio
+        assert len(samples) >= 8
+        assert abs(statistics.median(samples) - loop) <= 2e-3
+    finally:
+        peer.close()

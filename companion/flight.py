@@ -92,7 +92,10 @@ def make_attitude_law(name: str, airframe: Airframe):
     if name == "nonlinear":
         return NonlinearController(NonlinearGains.for_inertia(inertia))
     if name == "backstepping":
-        return BacksteppingController(replace(BacksteppingGains.paper(inertia, airframe.mass)))
+        # the class defaults (c1..c4 = 6, c5, c6 = 5), not the study's c = 10: with the 50 Hz
+        # link's 40 ms loop delay c = 10 limit-cycles (±20° after a π/4 tilt); c = 6 recovers
+        # in ≈ 1 s (tests/companion/test_flight_loop.py)
+        return BacksteppingController(BacksteppingGains(inertia=inertia, mass=airframe.mass))
     if name == "lqr":
         return LqrController(LqrGains(inertia=inertia))
     raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
@@ -126,7 +129,9 @@ class FlightStack:
         af, c = self.airframe, self.config
         self.estimator = make_estimator(c.estimator, self.mag_w)
         self.altitude = AltitudeEstimator()
-        self.delay = DelayCompensator(af.inertia, af.motor.tau)
+        # 5 ms substeps: 8 per 40 ms of latency instead of 20 at 2 ms (≈ 20 µs less a frame);
+        # the prediction moves by < 0.07° and < 0.05 rad/s even at ±4 rad/s and ±1 N·m
+        self.delay = DelayCompensator(af.inertia, af.motor.tau, substep=0.005)
         self.law = make_attitude_law(c.controller, af)
         t_max = af.max_thrust()
         self.alt_ctl = AltitudeController(AltitudeGains.for_airframe(af))

@@ -273,6 +273,8 @@ class CompanionNode:
                 ok, _ = sup.arm(status)
             else:
                 ok, _ = sup.disarm(force=round(msg.param2) == FORCE_DISARM, landed=status.landed)
+                if ok:
+                    self._cut_motors()
             self._ack(cmd, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED)
         elif cmd == M.MAV_CMD_DO_SET_MODE:
             try:
@@ -297,6 +299,15 @@ class CompanionNode:
             self._ack(cmd, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED)
         else:
             self._ack(cmd, M.MAV_RESULT_UNSUPPORTED)
+
+    def _cut_motors(self) -> None:
+        """Disarmed: zero motor commands to the vehicle now, not at the next sensor frame (up
+        to a frame later); it carries the newest frame's time_usec, so the plant applies it."""
+        if self._last_usec < 0 or self.supervisor.vehicle_failsafe:
+            return
+        self.vehicle.send(self.vehicle.mav.hil_actuator_controls_encode(
+            self._last_usec, [0.0] * 16, 0, 0))
+        self.stats.setpoints += 1
 
     def _ack(self, cmd: int, result: int) -> None:
         self.gcs.send(self.gcs.mav.command_ack_encode(cmd, result))

@@ -84,7 +84,8 @@ class MotorSpec:
             return 0.0
         k = self.thrust_curve
         # root of k u² + (1 − k) u − s² = 0, rationalised so it stays exact as k → 0 (u = s²)
-        u = 2.0 * s * s / ((1.0 - k) + math.sqrt((1.0 - k) ** 2 + 4.0 * k * s * s))
+        den = (1.0 - k) + math.sqrt((1.0 - k) ** 2 + 4.0 * k * s * s)
+        u = 2.0 * s * s / den if den > 0.0 else 0.0  # den = 0 only when s² underflows
         return 1.0 if u > 1.0 else u
 
 

@@ -283,7 +283,10 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
     w0 = airframe.wrench_matrix(np.zeros(n)) * airframe.k_T
     dust = 1e-12 * np.abs(w0).max()
     w0[np.abs(w0) < dust] = 0.0
-    scale = (1.0 / m, 1.0 / m, 1.0 / m, 1.0 / jx, 1.0 / jy, 1.0 / jz)
+    # every derivative of v and ω comes out multiplied by c = h/2 (the RK4 half step), so
+    # the stage points are y + K1, y + K2, y + 2 K3 with no further multiplication
+    c = 0.5 * h
+    scale = (c / m, c / m, c / m, c / jx, c / jy, c / jz)
     coefs = [[float(w0[k, i]) * scale[k] for i in range(n)] for k in range(6)]
     tau = airframe.motor.tau
     eh, ef = math.exp(-0.5 * h / tau), math.exp(-h / tau)
@@ -292,11 +295,11 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
     r_int = bat.r_internal
     per_c = 1.0 / (3.6 * bat.capacity_mah)
     p_coef = airframe.k_Q / bat.efficiency
-    lin = [x / m for x in aero.linear]
-    quad = [x / m for x in aero.quad]
-    kd = aero.rotor / m
-    kx, ky, kz = (jz - jy) / jx, (jx - jz) / jy, (jy - jx) / jz
-    gxc, gyc = j_r / jx, j_r / jy
+    lin = [c * x / m for x in aero.linear]
+    quad = [c * x / m for x in aero.quad]
+    kd = c * aero.rotor / m
+    kx, ky, kz = c * (jz - jy) / jx, c * (jx - jz) / jy, c * (jy - jx) / jz
+    gxc, gyc = c * j_r / jx, c * j_r / jy
     spins = [r.spin for r in airframe.rotors]
     nw = [float(x) for x in wind_w]
     o = [f"o{i}" for i in range(n)]
@@ -376,7 +379,7 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
         for row in range(3):
             terms = [f"r{row}{c} * {acc[c]}" for c in range(3) if acc[c]]
             expr = " + ".join(terms) if terms else "0.0"
-            out.append(f"    av{k}{'xyz'[row]} = {expr}" + (f" + {G!r}" if row == 2 else ""))
+            out.append(f"    av{k}{'xyz'[row]} = {expr}" + (f" + {c * G!r}" if row == 2 else ""))
         mx = f"mx{p}" if have["mx"] else "0.0"
         my = f"my{p}" if have["my"] else "0.0"
         mz = f"mz{p}" if have["mz"] else "0.0"
@@ -396,10 +399,10 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
         return out
 
     def nxt(k: int, c: str, cq: str) -> list[str]:
-        return [f"    svx = vx + {c} * av{k}x; svy = vy + {c} * av{k}y; svz = vz + {c} * av{k}z",
+        return [f"    svx = vx + {c}av{k}x; svy = vy + {c}av{k}y; svz = vz + {c}av{k}z",
                 f"    sqw = qw + {cq} * aq{k}w; sqx = qx + {cq} * aq{k}x",
                 f"    sqy = qy + {cq} * aq{k}y; sqz = qz + {cq} * aq{k}z",
-                f"    swx = wx_ + {c} * aw{k}x; swy = wy_ + {c} * aw{k}y; swz = wz_ + {c} * aw{k}z"]
+                f"    swx = wx_ + {c}aw{k}x; swy = wy_ + {c}aw{k}y; swz = wz_ + {c}aw{k}z"]
 
     h2, h4 = 0.5 * h, 0.25 * h
     S = (("svx", "svy", "svz"), ("sqw", "sqx", "sqy", "sqz"), ("swx", "swy", "swz"))
@@ -416,7 +419,7 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
         "    i = 0.0",
     ]
     if sums:
-        L.append("    swx = swy = swz = sfx = sfy = sfz = fbx = fby = fbz = 0.0")
+        L.append("    gwx = gwy = gwz = gfx = gfy = gfz = fbx = fby = fbz = 0.0")
         L.append(f"    {' = '.join(f'so{i}' for i in range(n))} = 0.0")
     L += loads("S", o)
     L += rot(("qw", "qx", "qy", "qz"))
@@ -431,28 +434,25 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
     body += loads("M", [f"h{i}" for i in range(n)])
     body += loads("E", [f"e{i}" for i in range(n)], cubes=True)
     body += stage(1, "S", *Y, with_rot=False)
-    body += nxt(1, repr(h2), repr(h4))
+    body += nxt(1, "", repr(h4))
     body += stage(2, "M", *S, with_rot=True)
-    body += nxt(2, repr(h2), repr(h4))
+    body += nxt(2, "", repr(h4))
     body += stage(3, "M", *S, with_rot=True)
-    body += nxt(3, repr(h), repr(h2))
+    body += nxt(3, "2.0 * ", repr(h2))
     body += stage(4, "E", *S, with_rot=True)
-    sixth = repr(1.0 / 6.0)
+    third = repr(1.0 / 3.0)
+    body += [f"    s{a} = av1{a} + av4{a} + 2.0 * (av2{a} + av3{a})" for a in "xyz"]
+    body += [f"    p{a} = p{a} + {h!r} * v{a} + {h / 3.0!r} * (av1{a} + av2{a} + av3{a})"
+             for a in "xyz"]
+    body += [f"    v{a} = v{a} + {third} * s{a}" for a in "xyz"]
+    if sums:  # the step's mean acceleration (v_next − v) / h
+        body += [f"    dv{a} = s{a} * {1.0 / (6.0 * c)!r}" for a in "xyz"]
+    for a in "wxyz":
+        body.append(f"    q{a} = q{a} + {h / 12.0!r} * (aq1{a} + aq4{a} + 2.0 * (aq2{a} + aq3{a}))")
+    for a in "xyz":
+        body.append(f"    w{a}_ = w{a}_ + {third} * (aw1{a} + aw4{a} + 2.0 * (aw2{a} + aw3{a}))")
     body += [
-        f"    dvx = (av1x + av4x + 2.0 * (av2x + av3x)) * {sixth}",
-        f"    dvy = (av1y + av4y + 2.0 * (av2y + av3y)) * {sixth}",
-        f"    dvz = (av1z + av4z + 2.0 * (av2z + av3z)) * {sixth}",
-        f"    px = px + {h!r} * vx + {h * h / 6.0!r} * (av1x + av2x + av3x)",
-        f"    py = py + {h!r} * vy + {h * h / 6.0!r} * (av1y + av2y + av3y)",
-        f"    pz = pz + {h!r} * vz + {h * h / 6.0!r} * (av1z + av2z + av3z)",
-        f"    vx = vx + {h!r} * dvx; vy = vy + {h!r} * dvy; vz = vz + {h!r} * dvz",
-    ]
-    for c in "wxyz":
-        body.append(f"    q{c} = q{c} + {h / 12.0!r} * (aq1{c} + aq4{c} + 2.0 * (aq2{c} + aq3{c}))")
-    for c in "xyz":
-        body.append(f"    w{c}_ = w{c}_ + {h / 6.0!r} * (aw1{c} + aw4{c} + 2.0 * (aw2{c} + aw3{c}))")
-    body += [
-        "    s = 1.0 / sqrt(qw * qw + qx * qx + qy * qy + qz * qz)",
+        "    s = 1.0 / hypot(qw, qx, qy, qz)",
         "    qw = qw * s; qx = qx * s; qy = qy * s; qz = qz * s",
         f"    {tup(o)} = {tup([f'e{i}' for i in range(n)])}",
     ]
@@ -485,16 +485,18 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
                  "    fbx = r00 * dvx + r10 * dvy + r20 * az",
                  "    fby = r01 * dvx + r11 * dvy + r21 * az",
                  "    fbz = r02 * dvx + r12 * dvy + r22 * az",
-                 "    swx += wx_; swy += wy_; swz += wz_; sfx += fbx; sfy += fby; sfz += fbz",
+                 "    gwx += wx_; gwy += wy_; gwz += wz_; gfx += fbx; gfy += fby; gfz += fbz",
                  "    " + "; ".join(f"so{i} += o{i}" for i in range(n))]
     L += ["    " + line for line in body]
-    ret_sums = (f"(swx, swy, swz, sfx, sfy, sfz, {', '.join(f'so{i}' for i in range(n))}, "
+    ret_sums = (f"(gwx, gwy, gwz, gfx, gfy, gfz, {', '.join(f'so{i}' for i in range(n))}, "
                 "fbx, fby, fbz)") if sums else "None"
+    if not sums:
+        L += [f"    dv{a} = s{a} * {1.0 / (6.0 * c)!r}" for a in "xyz"]
     L += ["    return (k, (px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx_, wy_, wz_),",
           f"            ({tup(o)}), (dvx, dvy, dvz), soc, v, i, lo, hi, oa, ob, touched,",
           f"            {ret_sums})"]
     source = "\n".join(L) + "\n"
-    namespace = {"sqrt": math.sqrt, "segment": segment}
+    namespace = {"sqrt": math.sqrt, "hypot": math.hypot, "segment": segment}
     exec(compile(source, f"<flight {airframe.name}>", "exec"), namespace)
     fn = namespace["run"]
     fn.source = source

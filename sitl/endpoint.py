@@ -134,10 +134,23 @@ class PlantEndpoint:
                     break
             if plant.t >= t_end - 1e-9:
                 break
-            if self.fc.active:
-                self._fly_by_wire()
-            self._check_timeout()
-            plant.step()
+            # step until the next event: the end, or a delivery due in either direction
+            limit = t_end if due is None or due > t_end else due
+            down_due = self.radio.down.next_due()
+            if down_due is not None and down_due < limit:
+                limit = down_due
+            limit -= 1e-9
+            fly = self.fc.active
+            timing = self._armed and not self._motors_cut
+            while True:
+                if timing:
+                    self._check_timeout()
+                    fly = self.fc.active
+                if fly:
+                    self._fly_by_wire()
+                plant.step()
+                if plant.t >= limit:
+                    break
         return out
 
     def _fly_by_wire(self) -> None:

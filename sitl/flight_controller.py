@@ -8,7 +8,10 @@ autopilot closes the fast inner loops. This stands in for it, at the physics rat
                                                        AttitudeControl, Brescianini et al. 2013)
     M     = J K_rate (ω_d − ω) + ω × J ω              rate loop with the gyroscopic term cancelled
     T     = thrust · T_max                            normalised collective thrust (0..1)
-    T_i   = A⁺ [T, Mx, My, Mz],  clipped at 0         A from the airframe's rotor geometry
+    T_i   = A⁺ [T, Mx, My, k Mz],  clipped at 0      A from the airframe's rotor geometry;
+                                                       k ∈ [0, 1] the largest yaw share keeping
+                                                       every T_i in [0, T_max] (yaw yields
+                                                       first, as in PX4's mixer)
     u_i   = f_mot⁻¹(√(T_i / k_T) / a, V_batt)         the motor curve and nominal gain a, at the
                                                        measured voltage
 
@@ -102,9 +105,25 @@ class OnboardFlightController:
         thrust = 0.0 if mask & IGNORE_THRUST else target.thrust * self._t_max
         frame = self.airframe
         k_t, v_nom, motor = frame.k_T, frame.battery.nominal_v, frame.motor
+        # yaw has the least authority and the least priority: scale it down to what the rotors
+        # can add to the thrust, roll and pitch without leaving [0, T_i,max] (as PX4's mixer)
+        w_max = motor.gain * motor.speed(1.0, v_batt, v_nom)
+        t_top = k_t * w_max * w_max
+        base = [a * thrust + b * mx + c * my for a, b, c, _ in self._mix]
+        k = 1.0
+        for t_b, (_, _, _, d) in zip(base, self._mix):
+            y_i = d * mz
+            if y_i > 0.0:
+                room = (t_top - t_b) / y_i
+            elif y_i < 0.0:
+                room = t_b / -y_i
+            else:
+                continue
+            if room < k:
+                k = room if room > 0.0 else 0.0
         out = []
-        for a, b, c, d in self._mix:
-            t_i = a * thrust + b * mx + c * my + d * mz
+        for t_b, (_, _, _, d) in zip(base, self._mix):
+            t_i = t_b + k * d * mz
             omega = (t_i / k_t) ** 0.5 / motor.gain if t_i > 0.0 else 0.0
             out.append(motor.command(omega, v_batt, v_nom) if t_i > 0.0 else 0.0)
         return tuple(out)

@@ -80,9 +80,9 @@ class Motors:
         # Open loop: target = (V / V_nom) · min(a_i f_mot(u_i, V_nom), Ω_max): both the speed
         # and its limit scale with V, so the voltage factor is applied per step.
         if armed:
-            self._base = [min(a * spec.speed(x, vn, vn), spec.omega_max)
-                          for a, x in zip(self.gains, self.u)]
-            self._omega_cmd = [spec.speed(x, vn, vn) for x in self.u]
+            self._omega_cmd = cmd = [spec.speed(x, vn, vn) for x in self.u]
+            w_max = spec.omega_max
+            self._base = [min(a * w, w_max) for a, w in zip(self.gains, cmd)]
         else:
             self._base = [0.0] * self.n
             self._omega_cmd = [0.0] * self.n

@@ -13,6 +13,12 @@ the battery voltage, the wind and the disturbances over the step):
 4. the battery delivers the motors' power (sitl/battery.py); the wind advances;
 5. the sensors accumulate the step's ``(ω_b, f_b, Ω)`` (``suite.accumulate``).
 
+Fast path: while the rotors are fixed (not tilting), the motors open-loop, the air still or
+steady, no disturbance pulse pending and the vehicle airborne, steps 1–5 run inside one
+generated function per plant (sitl/dynamics.py ``make_flight``: the same equations, with the
+steps of a whole radio frame in one call and the sensor sums handed over once per call through
+``suite.accumulate_steps`` when the suite has it). Everything else takes the general path.
+
 ``frame(frame_dt)`` runs the steps of one radio frame and returns the sensors' ``SensorFrame``.
 Units SI, frames NED / FRD (../shared/DESIGN.md).
 """
@@ -54,6 +60,10 @@ class Sensors(Protocol):
     def sample(self, truth: Truth) -> SensorFrame:
         """Called once per radio frame."""
 
+    # optional: ``accumulate_steps(n, omega_sum, f_sum, speed_sums, omega_b, f_b,
+    # rotor_speeds)``, n steps at once (sums and the last step's values); without it the plant
+    # calls ``accumulate`` after every step.
+
 
 @dataclass(frozen=True)
 class InitialState:
@@ -74,10 +84,10 @@ class InitialState:
 
 def _finite(values: Sequence[float], n: int, name: str) -> tuple[float, ...]:
     try:
-        out = tuple(float(v) for v in values)
+        out = tuple(map(float, values))
     except (TypeError, ValueError):
         raise ValueError(f"{name}: need {n} numbers, got {values!r}") from None
-    if len(out) != n or not all(math.isfinite(v) for v in out):
+    if len(out) != n or not all(map(math.isfinite, out)):
         raise ValueError(f"{name}: need {n} finite numbers, got {values!r}")
     return out
 
@@ -136,6 +146,7 @@ class Plant:
         self._disturbed_until = (self.disturbances.end if self._has_disturbances
                                  else -math.inf)
         self._steps = 0
+        self._truth = None
         self.t = 0.0
         self._a_w: Vec3 = (0.0, 0.0, 0.0)
         self._tilt_target = [0.0] * self.n
@@ -189,6 +200,7 @@ class Plant:
         self._tilts = tilts
         self._a_w = (0.0, 0.0, 0.0)
         self._l_next = None
+        self._truth = None
 
     # ------------------------------------------------------------------ command
 
@@ -197,7 +209,7 @@ class Plant:
         changes nothing (wrong length, NaN, motors outside [0, 1], tilts outside [−1, 1])."""
         n = self.n
         motors = _finite(cmd.motors, n, "motor commands")
-        if any(u < 0.0 or u > 1.0 for u in motors):
+        if min(motors) < 0.0 or max(motors) > 1.0:
             raise ValueError(f"motor commands must be within [0, 1], got {cmd.motors!r}")
         if len(cmd.tilts) == 0:
             tilts = (0.0,) * n
@@ -364,8 +376,11 @@ class Plant:
 
     def truth(self) -> Truth:
         y = self._y
+        cached = self._truth
+        if cached is not None and cached[0] is y and cached[1] == self._steps:
+            return cached[2]  # nothing has moved since (a frame's end, the next one's start)
         b = self.battery
-        return Truth(
+        truth = Truth(
             t=self.t,
             p_w=(y[0], y[1], y[2]),
             v_w=(y[3], y[4], y[5]),
@@ -380,6 +395,8 @@ class Plant:
             battery_soc=b.soc,
             on_ground=self.ground.on_ground,
         )
+        self._truth = (y, self._steps, truth)
+        return truth
 
 
 def ideal_frame(truth: Truth) -> SensorFrame:

@@ -1,7 +1,8 @@
 """The plant's sensor suite: accumulates the truth at the physics rate, reports once per frame.
 
 The plant calls ``accumulate(omega_b, f_b, rotor_speeds)`` after every physics step (plain
-float tuples: rad/s body, m/s² specific force body, rad/s per rotor). It only adds to running
+float tuples: rad/s body, m/s² specific force body, rad/s per rotor), or
+``accumulate_steps(n, …)`` once for a run of n steps with their sums. It only adds to running
 sums (and so integrates each rotor's phase φ_i = ∫Ω_i dt); it draws no random numbers. Once
 per radio frame ``sample(truth)`` turns the sums into a :class:`~mavhil.measurements.SensorFrame`:
 

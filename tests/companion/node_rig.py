@@ -279,6 +279,7 @@ class NodeRig:
         ack = self.command(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude)
         assert ack is not None and ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED, \
             self.texts()
+        self.pilot = (0, 0, 500, 0)  # stick centred: hold altitude once TAKEOFF hands over
         self.frames_until(lambda: self.altitude() > 0.9 * altitude, max_frames)
 
 

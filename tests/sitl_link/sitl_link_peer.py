@@ -178,9 +178,20 @@ class PtyPeer:
             out.append((data, self.codec.parse(data)))
         return out
 
+    def send_bytes(self, data: bytes) -> None:
+        view = memoryview(data)
+        for _ in range(1000):  # bounded: a pty buffer holds kilobytes, a frame ~100 B
+            if not view:
+                return
+            try:
+                view = view[os.write(self.master, view):]
+            except BlockingIOError:
+                select.select([], [self.master], [], 0.1)
+        raise AssertionError("the pty did not take the bytes")
+
     def send(self, msg) -> bytes:
         data = self.codec.pack(msg)
-        os.write(self.master, data)
+        self.send_bytes(data)
         return data
 
     def close(self) -> None:
@@ -279,7 +290,8 @@ def sitl_running(argv: list[str], setup=None):
 def serve_frames(peer, run: Running, answer, *, max_frames: int, max_polls: int = 20_000,
                  timeout: float = 0.2):
     """Receive datagrams until the server ends or ``max_frames`` HIGHRES_IMU arrived; ``answer
-    (msg, msgs)`` (the IMU and every message of its datagram) is called for every HIGHRES_IMU (it may send). Returns [(data, msgs)]."""
+    (msg, msgs)`` (the IMU and every message of its datagram) is called for every HIGHRES_IMU
+    (it may send). Returns [(data, msgs)]."""
     got = []
     frames = 0
     for _ in range(max_polls):  # bounded: each poll waits at most ``timeout``
@@ -302,3 +314,50 @@ def got_pending(peer) -> bool:
 
 def of_type(got, kind: str) -> list:
     return [m for _, msgs in got for m in msgs if m.get_type() == kind]
+
+
+# ---------------------------------------------------------------- the pure endpoint, no sockets
+
+def pure_endpoint(airframe_name: str = "quad-1250", *, signing=None, altitude: float | None = None,
+                  command_timeout_s: float = 0.5, seed: int = 0, up=None, down=None):
+    """A PlantEndpoint with ideal sensors and a clean radio (or ``up``/``down`` ChannelConfigs),
+    its codec the plant's (sysid 1, compid 1, ``signing`` a mavhil Signing or None)."""
+    import numpy as np
+
+    from mavhil.link import Codec
+    from sitl.endpoint import EndpointConfig, PlantEndpoint
+    from sitl.plant import Plant
+    from sitl.radio import ChannelConfig, Radio
+
+    af = load_airframe(airframe_name)
+    plant = Plant(af)
+    if altitude is not None:
+        plant.set_state(p_w=(0.0, 0.0, -altitude))
+    radio = Radio(up or ChannelConfig(), down or ChannelConfig(), np.random.default_rng(seed))
+    codec = Codec(*PLANT, signing)
+    return PlantEndpoint(plant, radio, codec, EndpointConfig(command_timeout_s=command_timeout_s))
+
+
+def lockstep_frame(ep, peer: PeerCodec, answer=None) -> list:
+    """One lockstep frame of the pure endpoint: sample and send at t_k, advance to t_k+1; each
+    delivered datagram is parsed by the peer and ``answer(msgs) -> bytes | None`` may reply at
+    once (entering the down channel at the delivery's plant time). Returns the peer's
+    messages."""
+    ep.frame()
+    k = round(ep.t / ep.frame_period) + 1
+    t_next = k * ep.frame_period
+    got = []
+    for _ in range(1000):  # bounded: each pass delivers a frame or reaches t_next
+        if ep.t >= t_next - 1e-9:
+            break
+        for d in ep.advance_to(t_next, stop_at_frame=True):
+            msgs = peer.parse(d.data)
+            got.extend(msgs)
+            reply = answer(msgs) if answer is not None else None
+            if reply:
+                ep.receive(reply, ep.t)
+    return got
+
+
+def statustexts(msgs) -> list[tuple[int, str]]:
+    return [(m.severity, m.text) for m in msgs if m.get_type() == "STATUSTEXT"]

@@ -107,25 +107,30 @@ def test_bursty_loss_matches_its_rate_and_outage_length():
         peer.close()
 
 
+STEP = 1e-3  # s, the physics step: the plant hands over deliveries at step boundaries
+
+
 def _check_baud_limit(deliveries, got_bytes: list[int], baud: int) -> None:
     """The peer got exactly what the radio delivered, and the radio never delivered faster than
-    baud/10 B/s: each packet's bytes took 10 n / baud after the previous one (the receiving
-    UART), so no window of 1 s holds more than baud/10 bytes besides its first packet."""
+    baud/10 B/s: the bytes of packets i+1..j took at least 10 Σn / baud after packet i (the
+    receiving UART), up to one physics step of rounding, so no window of 1 s holds more than
+    baud/10 bytes besides its first packet."""
     assert [n for _, n in deliveries] == got_bytes
     rate = baud / 10.0
-    for (t0, _), (t1, n1) in zip(deliveries, deliveries[1:]):
-        assert t1 - t0 >= n1 / rate - 1e-6
     times = [t for t, _ in deliveries]
+    for (t0, _), (t1, n1) in zip(deliveries, deliveries[1:]):
+        assert t1 - t0 >= n1 / rate - STEP
     j = 0
     window = 0
-    for i, (t, n) in enumerate(deliveries):  # windows (t_j, t_j + 1 s] starting at a packet
+    for t, n in deliveries:  # the packets of (t − 1 s, t], the oldest one left out
         window += n
-        while times[j] + 1.0 < t - 1e-9:
+        while times[j] < t - 1.0 - 1e-9:
             window -= deliveries[j][1]
             j += 1
-        assert window - deliveries[j][1] <= rate
+        assert window - deliveries[j][1] <= rate * (t - times[j] + STEP)
+        assert window - deliveries[j][1] <= rate * (1.0 + STEP)
     span = times[-1] - times[0]
-    assert sum(got_bytes[1:]) <= rate * span + 1e-6
+    assert sum(got_bytes[1:]) <= rate * (span + STEP)
 
 
 def test_57600_baud_never_exceeds_5760_bytes_per_s_and_keeps_the_imu_rate():
@@ -191,8 +196,9 @@ def test_serial_link_over_a_pty_pair_with_the_baud_limiter():
         assert total == sum(n for _, n in deliveries)
         rate = 5760.0
         for (t0, _), (t1, n1) in zip(deliveries, deliveries[1:]):
-            assert t1 - t0 >= n1 / rate - 1e-6
-        assert total - deliveries[0][1] <= rate * (deliveries[-1][0] - deliveries[0][0]) + 1e-6
-        assert run.sitl.link.stats.crc_errors == 0 if hasattr(run.sitl, "link") else True
+            assert t1 - t0 >= n1 / rate - STEP
+        assert total - deliveries[0][1] <= rate * (deliveries[-1][0] - deliveries[0][0] + STEP)
+        plant_link = run.sitl.links[0]
+        assert plant_link.stats.crc_errors == 0 and plant_link.stats.packets_in >= 95
     finally:
         pty.close()

@@ -1,0 +1,261 @@
+"""The companion node over real UDP (127.0.0.1, ephemeral ports): the plant endpoint in lockstep on
+one side, a pymavlink ground station on the other (tests/companion/node_rig.py).
+
+Arming refusals, emergency stop, the failsafes, the PARAM protocol, refused GCS input, and the
+``--output attitude`` path. The node's clock is the plant clock, so no test sleeps.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink import mavutil
+
+from node_rig import Mode, ModeConfig, NodeRig, tilt_deg
+
+ML = mavutil.mavlink
+ARM = ML.MAV_CMD_COMPONENT_ARM_DISARM
+ARMED = ML.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+@pytest.fixture
+def rig():
+    r = NodeRig()
+    yield r
+    r.close()
+
+
+def _hil(rig, since=0):
+    return [m for _, m in rig.setpoints[since:] if m.get_type() == "HIL_ACTUATOR_CONTROLS"]
+
+
+# ---------------------------------------------------------------- the loop itself
+
+
+def test_each_frame_is_answered_with_its_time_usec(rig):
+    rig.frames(30)
+    hil = _hil(rig)
+    assert len(hil) == 30
+    assert rig.node.stats.frames == 30 and rig.node.stats.setpoints == 30
+    # the plant measures sample → applied from the time_usec the setpoint carries:
+    # exactly the radio's 20 ms each way
+    lat = rig.ep.stats.latencies
+    assert len(lat) >= 29 and all(abs(x - 0.04) < 1e-6 for x in lat)  # the last in flight
+    # disarmed: the setpoints are zero and say so
+    assert all(not m.mode & ARMED and not any(m.controls[:4]) for m in hil)
+
+
+# ---------------------------------------------------------------- arming
+
+
+def test_arming_before_any_frame_is_refused_estimator_not_converged(rig):
+    ack = rig.command(ARM, 1)
+    assert ack is not None and ack.result == ML.MAV_RESULT_DENIED
+    assert any("Arming refused: estimator not converged" in t for t in rig.texts())
+    assert rig.node.supervisor.mode == Mode.DISARMED
+
+
+def test_arming_with_throttle_up_is_refused_then_accepted_with_it_low(rig):
+    rig.converge()
+    rig.pilot = (0, 0, 500, 0)  # half throttle
+    rig.frame()
+    mark = len(rig.gcs_msgs)
+    ack = rig.command(ARM, 1)
+    assert ack.result == ML.MAV_RESULT_DENIED
+    assert any("throttle not low" in t for t in rig.texts(mark))
+    assert rig.node.supervisor.mode == Mode.DISARMED
+    rig.pilot = (0, 0, 0, 0)
+    rig.frame()
+    ack = rig.command(ARM, 1)
+    assert ack.result == ML.MAV_RESULT_ACCEPTED
+    assert rig.node.supervisor.armed
+    rig.frames(55)  # one heartbeat period
+    assert rig.heartbeats()[-1].base_mode & ARMED
+
+
+# ---------------------------------------------------------------- emergency stop
+
+
+def test_emergency_stop_cuts_the_motors_at_once_in_the_air(rig):
+    rig.take_off(2.0)
+    rig.frames(10)
+    assert rig.altitude() > 1.5
+    assert _hil(rig)[-1].mode & ARMED and max(_hil(rig)[-1].controls[:4]) > 0.2
+    n_before = len(rig.setpoints)
+    mark = len(rig.gcs_msgs)
+    ack = rig.command(ARM, 0, 21196)  # force disarm, no frame in between
+    assert ack.result == ML.MAV_RESULT_ACCEPTED
+    assert any("EMERGENCY STOP" in t for t in rig.texts(mark))
+    # the very next actuator message, sent before any new sensor frame: disarmed, zero
+    after = _hil(rig, n_before)
+    assert after, "no HIL_ACTUATOR_CONTROLS right after the kill"
+    assert not after[0].mode & ARMED and not any(after[0].controls)
+    rig.frames(10)
+    assert all(not m.mode & ARMED and not any(m.controls) for m in _hil(rig, n_before))
+    assert rig.node.supervisor.mode == Mode.DISARMED
+    assert max(rig.plant.truth().rotor_speeds) < 0.5 * rig.plant.airframe.hover_omega()
+
+
+# ---------------------------------------------------------------- failsafes
+
+
+def test_gcs_silence_levels_holds_altitude_then_lands():
+    with NodeRig(modes=ModeConfig(gcs_timeout_s=1.0, gcs_land_after_s=3.0)) as rig:
+        rig.take_off(2.0)
+        rig.pilot = (300, 0, 500, 0)  # the pilot was tilting when the link went
+        rig.frames(5)
+        rig.gcs_alive = False
+        mark = len(rig.gcs_msgs)
+        t_lost = rig.ep.t
+        rig.frames_until(lambda: any("GCS link lost" in t for t in rig.texts(mark)), 80)
+        assert 1.0 <= rig.ep.t - t_lost <= 1.2
+        rig.frames(60)  # beat the heartbeat period
+        assert any(h.custom_mode == Mode.ALT_HOLD for h in rig.heartbeats(mark))
+        alt_hold = rig.altitude()
+        assert alt_hold > 1.5
+        # level: the stale pilot tilt is dropped
+        assert tilt_deg(rig.plant.truth().q_wb) < 3.0
+        rig.frames_until(lambda: any("GCS still lost: landing" in t for t in rig.texts(mark)),
+                         150)
+        rig.frames(60)
+        assert any(h.custom_mode == Mode.LAND for h in rig.heartbeats(mark))
+        rig.frames_until(lambda: rig.node.supervisor.mode == Mode.DISARMED, 400)
+        assert rig.altitude() < 0.2
+        assert any("Landed: disarmed" in t for t in rig.texts(mark))
+
+
+def test_vehicle_link_loss_is_reported_and_the_node_stops_commanding(rig):
+    rig.take_off(2.0)
+    mark, n_set = len(rig.gcs_msgs), len(rig.setpoints)
+    rig.vehicle_alive = False
+    rig.frames(30)  # 0.6 s with no sensor frame
+    assert any("Vehicle link lost" in t for t in rig.texts(mark))
+    assert rig.node.supervisor.vehicle_failsafe
+    assert len(rig.setpoints) == n_set  # nothing sent while blind
+
+
+def test_low_battery_lands(rig):
+    rig.take_off(2.0)
+    mark = len(rig.gcs_msgs)
+    rig.plant.battery.soc = 0.02  # nearly empty: the voltage falls below battery_land_v
+    rig.frames_until(lambda: rig.node.supervisor.mode == Mode.LAND, 100)
+    assert any(t.startswith("Battery") and "landing" in t for t in rig.texts(mark))
+    rig.frames(60)
+    assert any(h.custom_mode == Mode.LAND for h in rig.heartbeats(mark))
+
+
+# ---------------------------------------------------------------- PARAM protocol
+
+
+def _param_values(msgs):
+    return [m for m in msgs if m.get_type() == "PARAM_VALUE"]
+
+
+def test_param_request_list_returns_every_parameter_with_count_and_index(rig):
+    rig.gcs.mav.param_request_list_send(1, 1)
+    rig.poll_node()
+    values = _param_values(rig.gcs_msgs)
+    names = rig.node.params.names()
+    assert len(values) == len(names) > 20
+    assert {v.param_count for v in values} == {len(names)}
+    assert sorted(v.param_index for v in values) == list(range(len(names)))
+    for v in values:
+        assert v.param_id == names[v.param_index]
+        assert len(v.param_id) <= 16
+        assert v.param_value == pytest.approx(rig.node.params.get(v.param_id), rel=1e-6)
+
+
+def test_param_read_by_name_and_by_index(rig):
+    names = rig.node.params.names()
+    rig.gcs.mav.param_request_read_send(1, 1, b"FS_GCS_TIMEOUT_S", -1)
+    rig.poll_node()
+    (v,) = _param_values(rig.gcs_msgs)
+    assert v.param_id == "FS_GCS_TIMEOUT_S" and v.param_value == pytest.approx(1.0)
+    assert v.param_index == names.index("FS_GCS_TIMEOUT_S")
+    rig.gcs.mav.param_request_read_send(1, 1, b"", 3)
+    rig.poll_node()
+    v = _param_values(rig.gcs_msgs)[-1]
+    assert v.param_index == 3 and v.param_id == names[3]
+
+
+def test_param_set_echoes_refusals_keep_the_old_value_and_the_file_reloads(tmp_path):
+    path = tmp_path / "params.toml"
+    with NodeRig(params_path=str(path)) as rig:
+        rig.gcs.mav.param_set_send(1, 1, b"FS_GCS_TIMEOUT_S", 2.5, ML.MAV_PARAM_TYPE_REAL32)
+        rig.poll_node()
+        v = _param_values(rig.gcs_msgs)[-1]
+        assert v.param_id == "FS_GCS_TIMEOUT_S" and v.param_value == pytest.approx(2.5)
+        assert rig.node.supervisor.config.gcs_timeout_s == pytest.approx(2.5)
+        for bad in (math.nan, -1.0, 1e9):
+            mark = len(rig.gcs_msgs)
+            rig.gcs.mav.param_set_send(1, 1, b"FS_GCS_TIMEOUT_S", bad,
+                                       ML.MAV_PARAM_TYPE_REAL32)
+            rig.poll_node()
+            (echo,) = _param_values(rig.gcs_msgs[mark:])
+            assert echo.param_value == pytest.approx(2.5), bad  # the value in force
+            assert any("PARAM_SET refused" in t for t in rig.texts(mark)), bad
+        assert rig.node.supervisor.config.gcs_timeout_s == pytest.approx(2.5)
+        # a gain of the attitude law takes effect in the law
+        rig.gcs.mav.param_set_send(1, 1, b"TPD_K_PH", 0.5, ML.MAV_PARAM_TYPE_REAL32)
+        rig.poll_node()
+        assert rig.node.stack.law.gains.k_ph == pytest.approx(0.5)
+    assert "FS_GCS_TIMEOUT_S = 2.5" in path.read_text()
+    with NodeRig(params_path=str(path)) as again:
+        assert again.node.supervisor.config.gcs_timeout_s == pytest.approx(2.5)
+        assert again.node.stack.law.gains.k_ph == pytest.approx(0.5)
+
+
+# ---------------------------------------------------------------- refused GCS input
+
+
+def test_out_of_range_manual_control_is_refused_with_a_statustext(rig):
+    rig.pilot = (200, 0, 0, 0)
+    rig.frame()
+    assert rig.node.pilot.x == pytest.approx(0.2)
+    mark = len(rig.gcs_msgs)
+    rig.gcs.mav.manual_control_send(1, 2000, 0, 0, 0, 0)
+    rig.gcs.mav.manual_control_send(1, 0, 0, -5000, 0, 0)
+    rig.poll_node()
+    assert sum("MANUAL_CONTROL refused" in t for t in rig.texts(mark)) >= 1
+    assert rig.node.stats.refused_gcs == 2
+    assert rig.node.pilot.x == pytest.approx(0.2)  # the last good input stays
+
+
+def test_nan_command_parameters_are_refused_with_a_statustext(rig):
+    rig.converge()
+    for cmd, params in ((ARM, (math.nan,)), (ML.MAV_CMD_DO_SET_MODE, (1, math.nan))):
+        mark = len(rig.gcs_msgs)
+        ack = rig.command(cmd, *params)
+        assert ack.result == ML.MAV_RESULT_DENIED
+        assert any("NaN" in t for t in rig.texts(mark))
+    assert rig.node.supervisor.mode == Mode.DISARMED
+    # NaN where MAVLink means "unused" (NAV_TAKEOFF's yaw) is fine
+    ack = rig.command(ML.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, 2.0)
+    assert ack.result == ML.MAV_RESULT_ACCEPTED
+
+
+def test_unknown_mode_is_refused(rig):
+    rig.converge()
+    mark = len(rig.gcs_msgs)
+    ack = rig.command(ML.MAV_CMD_DO_SET_MODE, 1, 42)
+    assert ack.result == ML.MAV_RESULT_DENIED
+    assert any("Unknown mode" in t for t in rig.texts(mark))
+
+
+# ---------------------------------------------------------------- --output attitude
+
+
+def test_attitude_output_takes_off_and_hovers_through_the_onboard_controller():
+    with NodeRig(output="attitude") as rig:
+        rig.take_off(2.0)
+        rig.frames(100)
+        kinds = {m.get_type() for _, m in rig.setpoints[-100:]}
+        assert kinds == {"SET_ATTITUDE_TARGET"}
+        assert rig.ep.fc.active
+        alts = []
+        for _ in range(50):
+            rig.frame()
+            alts.append(rig.altitude())
+        assert all(abs(a - 2.0) < 0.2 for a in alts), (min(alts), max(alts))
+        assert tilt_deg(rig.plant.truth().q_wb) < 3.0

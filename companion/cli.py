@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tomllib
-from pathlib import Path
 
-from mavhil.errors import ConfigError
+from mavhil.config import load_toml
 
 DEFAULTS = {"vehicle": "udpin:127.0.0.1:14540", "gcs": "udpout:127.0.0.1:14550",
             "output": "motors", "airframe": "quad-1250", "estimator": "complementary",
@@ -44,16 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def settings(args: argparse.Namespace) -> dict:
     s = dict(DEFAULTS)
     if getattr(args, "config", None):
-        path = Path(args.config)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(str(path), "config", "file not found") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(str(path), "toml", str(exc)) from None
-        for key, value in data.items():
-            if key not in s:
-                raise ConfigError(str(path), key, "unknown key")
+        for key, value in load_toml(args.config, s).items():
             s[key] = value
     s.update({k: v for k, v in vars(args).items() if k != "config"})
     return s

@@ -10,12 +10,11 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
+from mavhil.config import load_toml
 from mavhil.errors import ConfigError
 
 IMPAIRMENTS = {  # name → (radio key, unit help, scale to the ChannelConfig unit)
@@ -143,19 +142,8 @@ def settings(args: argparse.Namespace) -> dict:
     merged.update({f"{k}_{n.replace('-', '_')}": None for n in IMPAIRMENTS for k in ("up", "down")})
     merged.update({n.replace("-", "_"): None for n in IMPAIRMENTS})
     if getattr(args, "config", None):
-        path = Path(args.config)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(str(path), "config", "file not found") from None
-        except OSError as exc:
-            raise ConfigError(str(path), "config", exc.strerror or str(exc)) from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(str(path), "toml", str(exc)) from None
-        for key, value in data.items():
-            if key not in merged or key == "config":
-                raise ConfigError(str(path), key,
-                                  f"unknown key (known: {', '.join(sorted(merged))})")
+        path = args.config
+        for key, value in load_toml(path, merged).items():
             _check(str(path), key, value)
             merged[key] = value
     for key, value in vars(args).items():

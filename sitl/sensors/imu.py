@@ -47,14 +47,13 @@ def _clamp(v: float, limit: float) -> float:
     return limit if v > limit else -limit if v < -limit else v
 
 
-class Gyro:
-    """Rate gyro: noise density, fixed + turn-on bias, bias random walk, temperature drift,
-    saturation. ``bias`` is the current bias (rad/s) without the temperature term."""
+class _BiasedSensor:
+    """The bias both inertial sensors share: ``b = b_fixed + σ_turn-on z₀``, then a random walk
+    ``b += σ_b √dt z`` advanced by the suite once per frame. ``config`` has ``bias``,
+    ``bias_sigma`` and ``bias_walk``."""
 
-    def __init__(self, config: GyroConfig, rng: np.random.Generator,
-                 temperature_reference: float = 25.0):
+    def __init__(self, config, rng: np.random.Generator):
         self.config = config
-        self.temperature_reference = temperature_reference  # °C, T_ref
         s = config.bias_sigma
         b0 = rng.standard_normal(3).tolist() if s > 0.0 else [0.0, 0.0, 0.0]
         self._bias = [config.bias[i] + s * b0[i] for i in range(3)]
@@ -64,12 +63,22 @@ class Gyro:
         return (self._bias[0], self._bias[1], self._bias[2])
 
     def advance(self, dt: float, z: Sequence[float]) -> None:
-        """Advance the bias random walk by dt seconds: b += σ_b √dt z (z: 3 standard normals)."""
+        """Advance the bias random walk by dt seconds (z: 3 standard normals)."""
         k = self.config.bias_walk * math.sqrt(dt) if dt > 0.0 else 0.0
         b = self._bias
         b[0] += k * z[0]
         b[1] += k * z[1]
         b[2] += k * z[2]
+
+
+class Gyro(_BiasedSensor):
+    """Rate gyro: noise density, fixed + turn-on bias, bias random walk, temperature drift,
+    saturation. ``bias`` is the current bias (rad/s) without the temperature term."""
+
+    def __init__(self, config: GyroConfig, rng: np.random.Generator,
+                 temperature_reference: float = 25.0):
+        super().__init__(config, rng)
+        self.temperature_reference = temperature_reference  # °C, T_ref
 
     def measure(self, omega_b: Sequence[float], root_bw: float, temperature: float,
                 z: Sequence[float]) -> Vec3:
@@ -86,27 +95,12 @@ class Gyro:
         )
 
 
-class Accelerometer:
+class Accelerometer(_BiasedSensor):
     """Accelerometer of specific force: noise density, fixed + turn-on bias, bias random walk,
     vibration (added by the caller, see RotorVibration), saturation."""
 
     def __init__(self, config: AccelConfig, rng: np.random.Generator):
-        self.config = config
-        s = config.bias_sigma
-        b0 = rng.standard_normal(3).tolist() if s > 0.0 else [0.0, 0.0, 0.0]
-        self._bias = [config.bias[i] + s * b0[i] for i in range(3)]
-
-    @property
-    def bias(self) -> Vec3:
-        return (self._bias[0], self._bias[1], self._bias[2])
-
-    def advance(self, dt: float, z: Sequence[float]) -> None:
-        """Advance the bias random walk by dt seconds: b += σ_b √dt z."""
-        k = self.config.bias_walk * math.sqrt(dt) if dt > 0.0 else 0.0
-        b = self._bias
-        b[0] += k * z[0]
-        b[1] += k * z[1]
-        b[2] += k * z[2]
+        super().__init__(config, rng)
 
     def measure(self, f_b: Sequence[float], vibration_b: Sequence[float], root_bw: float,
                 z: Sequence[float]) -> Vec3:

@@ -38,6 +38,7 @@ from mavhil.airframe import G
 
 from companion.control.base import AttitudeSetpoint, PoseSetpoint, Wrench
 from companion.estimate import Estimate
+from mavhil.geometry import quat_to_euler
 
 __all__ = ["BacksteppingGains", "BacksteppingController"]
 
@@ -72,14 +73,8 @@ class BacksteppingController:
 
     def _moments(self, q, omega_b, q_d, rate_d, acc_d) -> Vec3:
         g = self.gains
-        w, x, y, z = q
-        phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-        theta = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-        psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        w, x, y, z = q_d
-        phi_d = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-        theta_d = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-        psi_d = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        phi, theta, psi = quat_to_euler(q)
+        phi_d, theta_d, psi_d = quat_to_euler(q_d)
         # Euler rates from body rates (eq. 6)
         p, qq, r = omega_b
         sf, cf = math.sin(phi), math.cos(phi)

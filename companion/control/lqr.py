@@ -26,6 +26,7 @@ import scipy.linalg
 
 from companion.control.base import AttitudeSetpoint, Wrench
 from companion.estimate import Estimate
+from mavhil.geometry import quat_error, quat_log
 
 __all__ = ["LqrGains", "LqrController", "lqr_gain", "hover_attitude_model"]
 
@@ -74,20 +75,11 @@ class LqrController:
         pass  # stateless
 
     def update(self, estimate: Estimate, setpoint: AttitudeSetpoint, dt: float) -> Wrench:
-        w, x, y, z = estimate.q_wb
-        dw, dx, dy, dz = setpoint.q_d
-        e0 = w * dw + x * dx + y * dy + z * dz
-        e1 = w * dx - x * dw - y * dz + z * dy
-        e2 = w * dy + x * dz - y * dw - z * dx
-        e3 = w * dz - x * dy + y * dx - z * dw
-        if e0 < 0.0:
-            e0, e1, e2, e3 = -e0, -e1, -e2, -e3
-        s = math.sqrt(e1 * e1 + e2 * e2 + e3 * e3)
-        f = 2.0 * math.atan2(s, e0) / s if s > 1e-12 else 2.0
+        ex, ey, ez = quat_log(quat_error(setpoint.q_d, estimate.q_wb))  # body-axis error
         ff = setpoint.omega_ff_b
         om = estimate.omega_b
         # x = [−e, ω − ω_ff]
-        xs = (-f * e1, -f * e2, -f * e3, om[0] - ff[0], om[1] - ff[1], om[2] - ff[2])
+        xs = (-ex, -ey, -ez, om[0] - ff[0], om[1] - ff[1], om[2] - ff[2])
         k = self._k
         m = [-sum(k[i][j] * xs[j] for j in range(6)) for i in range(3)]
         return Wrench(setpoint.thrust, m[0], m[1], m[2])

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 
 from companion.control.base import AttitudeSetpoint, Wrench
 from companion.estimate import Estimate
+from mavhil.geometry import quat_to_euler
 
 __all__ = ["PidAxis", "PidGains", "PidController"]
 
@@ -117,14 +118,8 @@ class PidController:
         q = estimate.q_wb
         qd = setpoint.q_d
         # ZYX Euler angles of the estimate and the target (sign of q does not matter)
-        w, x, y, z = q
-        roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-        pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        w, x, y, z = qd
-        roll_d = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-        pitch_d = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-        yaw_d = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        roll, pitch, yaw = quat_to_euler(q)
+        roll_d, pitch_d, yaw_d = quat_to_euler(qd)
         e_yaw = (yaw_d - yaw + math.pi) % (2.0 * math.pi) - math.pi
         errors = (roll_d - roll, pitch_d - pitch, e_yaw)
 

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 from companion.control.base import AttitudeSetpoint, Wrench
 from companion.estimate import Estimate
+from mavhil.geometry import quat_error
 
 __all__ = ["TiltPdGains", "TiltPdController", "tilt_yaw_split"]
 
@@ -84,26 +85,9 @@ class TiltPdController:
 
     def update(self, estimate: Estimate, setpoint: AttitudeSetpoint, dt: float) -> Wrench:
         g = self.gains
-        w, x, y, z = estimate.q_wb
-        dw, dx, dy, dz = setpoint.q_d
-        # q̃_b = q* ⊗ q_d
-        q0 = w * dw + x * dx + y * dy + z * dz
-        q1 = w * dx - x * dw - y * dz + z * dy
-        q2 = w * dy + x * dz - y * dw - z * dx
-        q3 = w * dz - x * dy + y * dx - z * dw
-        if q0 < 0.0:
-            q0, q1, q2, q3 = -q0, -q1, -q2, -q3
-        s_h = math.sqrt(q1 * q1 + q2 * q2)
-        c_h = math.sqrt(q0 * q0 + q3 * q3)
-        alpha = 2.0 * math.atan2(s_h, c_h)
-        psi = 2.0 * math.atan2(q3, q0)
-        k = alpha / s_h if s_h > 1e-9 else 2.0
-        if c_h > 1e-12:
-            cv, sv = q0 / c_h, q3 / c_h
-        else:
-            cv, sv = 1.0, 0.0
-        ex = k * (cv * q1 - sv * q2)  # α_H cos β_H
-        ey = k * (sv * q1 + cv * q2)  # α_H sin β_H
+        alpha, beta, psi, _ = tilt_yaw_split(quat_error(setpoint.q_d, estimate.q_wb))
+        ex = alpha * math.cos(beta)  # α_H cos β_H
+        ey = alpha * math.sin(beta)  # α_H sin β_H
         om = estimate.omega_b
         mx = g.k_ph * ex - g.k_dh * om[0]
         my = g.k_ph * ey - g.k_dh * om[1]

@@ -103,15 +103,13 @@ def make_attitude_law(name: str, airframe: Airframe):
 
 def make_estimator(name: str, mag_w=None):
     from companion.estimators import ahrs, base, complementary, ekf_attitude, ekf_nav
+    mag = {} if mag_w is None else {"mag_w": tuple(mag_w)}  # the earth field, tesla NED
     if name == "complementary":
-        cfg = complementary.ComplementaryConfig()
-        return complementary.ComplementaryFilter(replace(cfg, mag_w=mag_w) if mag_w else cfg)
+        return complementary.ComplementaryFilter(complementary.ComplementaryConfig(**mag))
     if name == "ekf":
-        cfg = ekf_attitude.AttitudeEkfConfig()
-        return ekf_attitude.AttitudeEkf(replace(cfg, mag_w=mag_w) if mag_w and hasattr(cfg, "mag_w") else cfg)
+        return ekf_attitude.AttitudeEkf(ekf_attitude.AttitudeEkfConfig(**mag))
     if name == "nav":
-        cfg = ekf_nav.NavEkfConfig()
-        return ekf_nav.NavEkf(replace(cfg, mag_w=mag_w) if mag_w and hasattr(cfg, "mag_w") else cfg)
+        return ekf_nav.NavEkf(ekf_nav.NavEkfConfig(**mag))
     if name == "ahrs":
         return ahrs.AhrsPassthrough()
     if name == "truth":
@@ -143,6 +141,7 @@ class FlightStack:
         self._hold_alt: float | None = None
         self._hold_p: tuple | None = None
         self._last_commands = (0.0,) * af.n_rotors
+        self._v_batt: float | None = None
         self._mode = Mode.DISARMED
 
     def reset_controllers(self) -> None:
@@ -161,7 +160,9 @@ class FlightStack:
 
     def step(self, frame: SensorFrame, mode: Mode, pilot: PilotCommand, dt: float) -> FrameOutput:
         est = self.estimate(frame, dt)
-        v_batt = frame.battery.voltage if frame.battery else None
+        if frame.battery is not None:  # reported at 2 Hz: hold the last voltage between
+            self._v_batt = frame.battery.voltage
+        v_batt = self._v_batt
         if self.config.motor_gain_estimation and mode != Mode.DISARMED:
             self.gains_est.update(self._last_commands, frame.rotor_speeds, v_batt, dt)
         if mode != self._mode:

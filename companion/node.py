@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import select
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from companion.flight import FlightStack, PilotCommand
 from companion.modes import Mode, Supervisor, VehicleStatus
@@ -105,8 +105,7 @@ class CompanionNode:
         def set_flight(config):
             stack.config = config
 
-        if _flat(stack.law.gains):
-            table.add_dataclass(prefix, lambda: stack.law.gains, set_law)
+        table.add_dataclass(prefix, lambda: stack.law.gains, set_law)
         table.add_dataclass("ALT", lambda: stack.alt_ctl.gains, set_alt, skip=("mass",))
         table.add_dataclass("PLT", lambda: stack.pilot.gains, set_pilot)
         table.add_dataclass("POS", lambda: stack.position.gains, set_pos, skip=("mass",))
@@ -192,9 +191,6 @@ class CompanionNode:
         sup = self.supervisor
         mode = sup.update(self._status(imu.t))
         pilot = self.pilot if not sup.gcs_failsafe else PilotCommand(z=0.5)
-        if frame.battery is None and self._battery_v is not None:
-            frame = SensorFrame(frame.t, frame.imu, frame.attitude, frame.baro, frame.range,
-                                frame.gps, None, frame.rotor_speeds)
         out = self.stack.step(frame, mode, pilot, dt)
         self._out = out
         alt = out.estimate.altitude
@@ -286,7 +282,7 @@ class CompanionNode:
             self._ack(cmd, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED)
         elif cmd == M.MAV_CMD_NAV_TAKEOFF:
             if math.isfinite(msg.param7) and 0.3 < msg.param7 < 100.0:
-                self.stack.config = _replace(self.stack.config, takeoff_altitude=msg.param7)
+                self.stack.config = replace(self.stack.config, takeoff_altitude=msg.param7)
             if not sup.armed:
                 sup.armed_mode = Mode.TAKEOFF
                 ok, _ = sup.arm(status)
@@ -366,7 +362,6 @@ class CompanionNode:
             servos = [round(1000 + 1000 * u) for u in out.commands] + [0] * 8
             send(mav.servo_output_raw_encode(wire.usec(est.t), 0, *servos[:8]))
         if k % 25 == 0:  # 2 Hz
-            med, p99 = self.stats.compute_summary() if k % 250 == 0 else (0, 0)
             load = round(min(1000, (self.stats.compute_us[-1] / 20000.0) * 1000))
             v = self._battery_v or 0.0
             send(mav.sys_status_encode(0, 0, 0, load, round(v * 1000), -1, -1, 0, 0, 0, 0, 0, 0))
@@ -391,14 +386,3 @@ class CompanionNode:
     def _flush_notices(self) -> None:
         for n in self.supervisor.take_notices():
             self._text(n.severity, n.text)
-
-
-def _flat(gains) -> bool:
-    """True when the gains dataclass holds plain numbers (nested axes are not parameters yet)."""
-    import dataclasses
-    return dataclasses.is_dataclass(gains)
-
-
-def _replace(obj, **kw):
-    from dataclasses import replace
-    return replace(obj, **kw)

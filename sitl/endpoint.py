@@ -35,7 +35,7 @@ from mavhil.measurements import SensorFrame
 from sitl.flight_controller import (IGNORE_ATTITUDE, IGNORE_PITCH_RATE, IGNORE_ROLL_RATE,
                                      IGNORE_THRUST, IGNORE_YAW_RATE, AttitudeTarget,
                                      OnboardFlightController)
-from sitl.plant import Plant
+from sitl.plant import Plant, ideal_frame
 from sitl.radio import Radio
 from sitl.scheduler import DEFAULT_STREAMS, FrameScheduler, StreamSpec
 from sitl.state import ActuatorCommand
@@ -168,7 +168,7 @@ class PlantEndpoint:
         truth = plant.truth()
         sensors = plant.sensors
         self._frame = sample = sensors.sample(truth) if sensors is not None else \
-            _ideal(truth)
+            ideal_frame(truth)
         self.stats.frames += 1
         packets = self.scheduler.plan(plant.t, self._encode)
         if packets:
@@ -340,8 +340,3 @@ def _refusal(values: tuple, lo: float, hi: float, what: str) -> str:
         if v < lo or v > hi:
             return f"{what} {i} = {v:.3g} outside [{lo:g}, {hi:g}]"
     return ""
-
-
-def _ideal(truth):
-    from sitl.plant import ideal_frame
-    return ideal_frame(truth)

@@ -139,19 +139,26 @@ class PlantEndpoint:
             down_due = self.radio.down.next_due()
             if down_due is not None and down_due < limit:
                 limit = down_due
-            limit -= 1e-9
-            fly = self.fc.active
-            timing = self._armed and not self._motors_cut
-            while True:
-                if timing:
-                    self._check_timeout()
-                    fly = self.fc.active
-                if fly:
-                    self._fly_by_wire()
-                plant.step()
-                if plant.t >= limit:
-                    break
+            self._run_until(limit - 1e-9)
         return out
+
+    def _run_until(self, limit: float) -> None:
+        """Physics steps until ``plant.t ≥ limit``. The on-board flight controller needs every
+        step; motor commands are held, so those steps run as one batch (the plant's fused loop),
+        cut short where the command timeout could fire."""
+        plant = self.plant
+        while plant.t < limit:
+            timing = self._armed and not self._motors_cut
+            if timing:
+                self._check_timeout()
+            if self.fc.active:
+                self._fly_by_wire()
+                plant.step()
+                continue
+            stop = limit
+            if timing:
+                stop = min(stop, self._last_command_t + self.config.command_timeout_s)
+            plant.advance(max(1, math.ceil((stop - plant.t) / plant.dt - 1e-6)) * plant.dt)
 
     def _fly_by_wire(self) -> None:
         p = self.plant

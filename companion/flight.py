@@ -64,6 +64,11 @@ class FlightConfig:
     land_rate: float = 0.5  # m/s
     climb_rate_max: float = 1.5  # m/s at full pilot z in the altitude modes
     pilot_heading: float = 0.0  # rad, the pilot's facing (NED bearing) for stick_to_tilt
+    # s, how old the on-board AHRS's attitude is when its frame arrives (the plant emulates one
+    # 20 ms frame, sitl AhrsConfig.delay_frames); with estimator "ahrs" the delay compensation
+    # predicts over latency + ahrs_lag (commands answering a frame then act latency after it,
+    # i.e. latency + ahrs_lag after the attitude they saw — what DelayCompensator assumes)
+    ahrs_lag: float = 0.02
 
 
 @dataclass(frozen=True, slots=True)
@@ -172,8 +177,9 @@ class FlightStack:
             return FrameOutput(self._last_commands, Wrench(), AttitudeSetpoint(est.q_wb), est,
                                False)
         ctl_est = est
-        if self.config.delay_compensation and self.latency > 0.0:
-            ctl_est = self.delay.predict(est, self.latency)
+        horizon = self.latency + (self.config.ahrs_lag if self.config.estimator == "ahrs" else 0.0)
+        if self.config.delay_compensation and horizon > 0.0:
+            ctl_est = self.delay.predict(est, horizon)
         target = self._setpoint(ctl_est, mode, pilot, dt)
         wrench = self.law.update(ctl_est, target, dt)
         out = self.mixer.mix(wrench, v_batt, self.gains_est.gains if

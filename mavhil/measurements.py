@@ -55,7 +55,7 @@ class RangeSample:
 class GpsSample:
     t: float  # time of the measurement (the report arrives later by the GPS delay)
     p_w: Vec3  # m NED relative to the start point (the MAVLink edge converts lat/lon/alt)
-    v_w: Vec3  # m/s NED
+    v_w: Vec3  # m/s NED; v_w[2] is NaN when the report has no vertical speed (GPS_RAW_INT)
     fix: bool
     h_acc: float = 1.0  # m, 1σ horizontal
     v_acc: float = 1.5  # m, 1σ vertical

@@ -136,14 +136,15 @@ def gps_raw_int(mav: M.MAVLink, gps: GpsSample, home: Home):
 
 
 def decode_gps_raw_int(msg, home: Home) -> GpsSample:
-    """GPS_RAW_INT carries ground speed and course, not vertical speed: v_w[2] is 0."""
+    """GPS_RAW_INT carries ground speed and course, not vertical speed: v_w[2] is NaN."""
     fix = msg.fix_type >= M.GPS_FIX_TYPE_3D_FIX
     p = home.to_ned(msg.lat, msg.lon, msg.alt)
     speed = msg.vel * 0.01
     cog = math.radians(msg.cog * 0.01) if msg.cog != 65535 else 0.0
     h_acc = msg.h_acc * 1e-3 if getattr(msg, "h_acc", 0) else msg.eph * 0.01
     v_acc = msg.v_acc * 1e-3 if getattr(msg, "v_acc", 0) else msg.epv * 0.01
-    return GpsSample(msg.time_usec * 1e-6, p, (speed * math.cos(cog), speed * math.sin(cog), 0.0),
+    return GpsSample(msg.time_usec * 1e-6, p,
+                     (speed * math.cos(cog), speed * math.sin(cog), math.nan),
                      fix, h_acc, v_acc)
 
 

@@ -142,7 +142,7 @@ class NavEkf:
 
     def __init__(self, config: NavEkfConfig = NavEkfConfig()):
         self.config = config
-        self._gates = {k: float(chi2.ppf(config.gate_p, k)) for k in (1, 2, 3, 6)}
+        self._gates = {k: float(chi2.ppf(config.gate_p, k)) for k in (1, 2, 3, 5, 6)}
         self.reset()
 
     def reset(self) -> None:
@@ -293,20 +293,22 @@ class NavEkf:
         gps = frame.gps
         gps_block = None
         if gps is not None:
-            if gps.fix and finite(gps.p_w) and finite(gps.v_w) and math.isfinite(gps.t) and \
+            if gps.fix and finite(gps.p_w) and finite(gps.v_w[:2]) and math.isfinite(gps.t) and \
                     gps.t > self._last_gps_t:
                 past = self._past(gps.t)
                 if past is not None:
                     self._last_gps_t = gps.t
                     sp = max(c.gps_pos_floor, gps.h_acc)
                     sv = max(c.gps_pos_floor, gps.v_acc)
-                    H = np.zeros((6, N))
-                    H[:, :6] = np.eye(6)
-                    z = np.array([*gps.p_w, *gps.v_w])
-                    R = np.diag([sp * sp, sp * sp, sv * sv] + [c.gps_vel_noise ** 2] * 3)
+                    # a NaN down speed (GPS_RAW_INT carries none) leaves that row out
+                    rows = 6 if math.isfinite(gps.v_w[2]) else 5
+                    H = np.zeros((rows, N))
+                    H[:, :rows] = np.eye(6)[:rows, :rows]
+                    z = np.array([*gps.p_w, *gps.v_w][:rows])
+                    R = np.diag(([sp * sp, sp * sp, sv * sv] + [c.gps_vel_noise ** 2] * 3)[:rows])
                     gps_block = len(blocks)
-                    blocks.append((z, H, np.concatenate(past), R, self._gates[6], False))
-            elif not gps.fix or not (finite(gps.p_w) and finite(gps.v_w)):
+                    blocks.append((z, H, np.concatenate(past)[:rows], R, self._gates[rows], False))
+            elif not gps.fix or not (finite(gps.p_w) and finite(gps.v_w[:2])):
                 self._rejected += 1
         ok = self._fuse(blocks)
         if gps_block is not None and ok[gps_block]:
@@ -315,7 +317,7 @@ class NavEkf:
         # Sustained rejection of the motion measurements (drag, GPS), or an accelerometer that
         # points 20° away from the estimated "up" while ‖f‖ ≈ g (no multirotor manoeuvre can do
         # that for a second), means the attitude is far off: re-level from accel + magnetometer.
-        motion_bad = any(not k for k, blk in zip(ok, blocks) if blk[0].shape[0] in (2, 6))
+        motion_bad = any(not k for k, blk in zip(ok, blocks) if blk[0].shape[0] in (2, 5, 6))
         f = imu.accel_b
         fn = math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
         level_flight = abs(fn - c.gravity) < 0.05 * c.gravity

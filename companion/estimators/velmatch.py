@@ -39,8 +39,9 @@ class VelocityMatcher:
 
     def gps(self, gps: GpsSample):
         """δθ⊥ (world rotation vector, rad) from this sample, or None (no baseline yet / bad)."""
-        if not (gps.fix and finite(gps.v_w) and math.isfinite(gps.t)) or \
-                max(abs(v) for v in gps.v_w) > 100.0:
+        horizontal = gps.v_w[:2]
+        if not (gps.fix and finite(horizontal) and math.isfinite(gps.t)) or \
+                max(abs(v) for v in horizontal) > 100.0:
             self.rejected += 1
             return None
         if gps.t <= self._last_t:
@@ -66,7 +67,11 @@ class VelocityMatcher:
         fx, fy, fz = s2[0] - s1[0], s2[1] - s1[1], s2[2] - s1[2]
         ex = (gps.v_w[0] - v1[0]) - fx
         ey = (gps.v_w[1] - v1[1]) - fy
+        # without a vertical speed (GPS_RAW_INT has none) take the vertical residual as zero:
+        # with F nearly vertical it barely moves the tilt (δθ = F × e / |F|²)
         ez = (gps.v_w[2] - v1[2]) - (fz + self.gravity * dt)
+        if not math.isfinite(ez):
+            ez = 0.0
         f2 = fx * fx + fy * fy + fz * fz
         if f2 < (0.3 * self.gravity * dt) ** 2:
             return None

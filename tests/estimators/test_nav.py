@@ -113,3 +113,22 @@ def test_quaternion_unit_norm_through_flight(manoeuvres):
     for fr in frames[:600]:
         q = est.update(fr, 0.02).q_wb
         assert abs(math.sqrt(sum(c * c for c in q)) - 1.0) < 1e-9
+
+
+def test_gps_without_vertical_speed_still_tracks(manoeuvres):
+    """GPS_RAW_INT carries no down speed (mavhil.wire decodes it as NaN): the filter fuses the
+    rest of the fix instead of refusing it."""
+    frames, truth = manoeuvres
+
+    def no_vd(i, fr):
+        if fr.gps is None:
+            return fr
+        v = fr.gps.v_w
+        return dataclasses.replace(fr, gps=dataclasses.replace(fr.gps, v_w=(v[0], v[1], math.nan)))
+
+    e, out = run(make(truth), frames, truth, inject=no_vd)
+    full, _ = run(make(truth), frames, truth)
+    assert e.health.rejected <= full.health.rejected + 1  # the fixes are used, not refused
+    assert np.max(out[100:, 2]) < 1.0  # position, m
+    assert np.max(out[100:, 3]) < 0.5  # velocity, m/s
+    assert abs(e.altitude + truth[-1].p_w[2]) < 0.5

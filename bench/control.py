@@ -1,0 +1,202 @@
+"""Control benchmark: every attitude law flown by the FlightStack around the real plant.
+
+    python bench/control.py [--seed N] [--controllers pid,lqr,...] [--json]
+
+The loop (tests/companion/node_rig.py's ``fly_stack`` does the same): ``sitl.plant.Plant`` on
+quad-1250 (1 kHz physics, motor lag, battery sag), its ``SensorSuite`` with the default
+figures (noise on, seeded), one ``SensorFrame`` per 20 ms (the 50 Hz link), the companion's
+``FlightStack.step`` on it, and the motor commands applied 40 ms after the sample they answer
+(20 ms down, 20 ms up). The FlightStack is told that latency (``stack.latency = 0.04``) and
+compensates it (``DelayCompensator``) unless ``delay_compensation`` is off.
+
+Flights per controller:
+- **π/4 recovery**: in the air at 10 m, tilted π/4 about (1, 1, 0) with hover rotor speeds,
+  ALT_HOLD with the stick centred. Estimator: ``ahrs`` (the vehicle's on-board AHRS, the
+  ATTITUDE_QUATERNION stream; 0.1° noise, 0.5° wandering bias, one frame late). A
+  complementary filter cannot be used honestly here: started at identity (or converged level
+  and then the tilt injected with ``plant.set_state``) it never sees the tilt, because in
+  flight the accelerometer reads the thrust along body z, not gravity. Metric: the time from
+  the start until the true tilt stays under 2°.
+- **altitude step**: hover at 10 m in ALT_HOLD (complementary filter + altitude filter) for
+  3 s, then TAKEOFF to the held altitude + 1 m. Metrics: 2 % settling time (|h − h_f| ≤ 2 cm
+  for good, h_f = the commanded height in truth terms), overshoot (% of the step).
+- **hover**: 8 s ALT_HOLD at 10 m (complementary filter), RMS of the true tilt over the last
+  6 s.
+- **20° roll step**: hover, then the pilot's roll stick to 20° (ATTITUDE mode, hover thrust);
+  rise time 10–90 %, overshoot, 2° settling time (the roll angle in truth).
+Compute time: process time of every ``FlightStack.step`` of all flights (µs, median and p99).
+With ``--json`` the last line is one object keyed by controller name, each
+``{"pi4_recovery_s", "alt_settle_s", "alt_overshoot_pct", "hover_tilt_rms_deg", ...}``, plus
+``"compute_us_p50"`` and ``"compute_us_p99"``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import mavhil  # noqa: E402,F401  (MAVLINK20=1 before pymavlink)
+from companion.flight import CONTROLLERS, FlightConfig, FlightStack, PilotCommand  # noqa: E402
+from companion.modes import Mode  # noqa: E402
+from mavhil.airframe import load_airframe  # noqa: E402
+from mavhil.geometry import quat_to_euler  # noqa: E402
+from sitl.plant import InitialState, Plant  # noqa: E402
+from sitl.sensors.config import SensorConfig  # noqa: E402
+from sitl.sensors.suite import SensorSuite  # noqa: E402
+from sitl.state import ActuatorCommand  # noqa: E402
+
+FRAME_DT = 0.02
+DELAY_FRAMES = 2
+AIRFRAME = "quad-1250"
+
+
+def tilt_deg(q) -> float:
+    c = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2])
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+def axis_angle(axis, angle):
+    n = math.sqrt(sum(a * a for a in axis))
+    s = math.sin(0.5 * angle)
+    return (math.cos(0.5 * angle), *(s * a / n for a in axis))
+
+
+PI4_START = InitialState(p_w=(0.0, 0.0, -10.0), q_wb=axis_angle((1.0, 1.0, 0.0), math.pi / 4))
+HOVER_START = InitialState(p_w=(0.0, 0.0, -10.0))
+
+
+@dataclass
+class Log:
+    t: list = field(default_factory=list)
+    truth: list = field(default_factory=list)
+    out: list = field(default_factory=list)
+    compute_s: list = field(default_factory=list)
+
+
+def fly(controller: str, seconds: float, *, modes=Mode.ALT_HOLD, pilot=PilotCommand(z=0.5),
+        initial: InitialState | None = HOVER_START, estimator: str = "complementary",
+        seed: int = 1, delay_frames: int = DELAY_FRAMES, delay_compensation: bool = True,
+        motor_gains=None, config: FlightConfig | None = None, law=None,
+        on_frame=None) -> tuple[FlightStack, Plant, Log]:
+    """One closed-loop flight; ``modes``/``pilot`` a value or a function of the frame index k;
+    ``law`` replaces the stack's attitude law (for tuning); ``on_frame(k, stack, plant)``
+    runs before each frame."""
+    af = load_airframe(AIRFRAME)
+    cfg = SensorConfig()
+    suite = SensorSuite(af, cfg, np.random.default_rng(seed))
+    plant = Plant(af, sensors=suite, initial=initial, motor_gains=motor_gains)
+    fc = config or FlightConfig()
+    fc = replace(fc, controller=controller, estimator=estimator,
+                 delay_compensation=delay_compensation)
+    stack = FlightStack(af, fc, mag_w=cfg.mag.earth_field())
+    if law is not None:
+        stack.law = law
+    stack.latency = delay_frames * FRAME_DT
+    pending: list = []
+    log = Log()
+    clock = time.process_time
+    for k in range(int(round(seconds / FRAME_DT))):
+        if on_frame is not None:
+            on_frame(k, stack, plant)
+        frame = plant.frame(FRAME_DT)
+        mode = modes(k) if callable(modes) else modes
+        cmd = pilot(k) if callable(pilot) else pilot
+        t0 = clock()
+        out = stack.step(frame, mode, cmd, FRAME_DT)
+        log.compute_s.append(clock() - t0)
+        pending.append(ActuatorCommand(out.commands, (), mode != Mode.DISARMED))
+        if len(pending) > delay_frames:
+            plant.set_command(pending.pop(0))
+        log.t.append(plant.t)
+        log.truth.append(plant.truth())
+        log.out.append(out)
+    return stack, plant, log
+
+
+# ---------------------------------------------------------------- metrics
+
+
+def settle_time(t, x, target: float, band: float) -> float:
+    """Time from t[0]-relative start until |x − target| stays ≤ band (inf if it never does)."""
+    bad = [i for i, v in enumerate(x) if abs(v - target) > band]
+    if not bad:
+        return 0.0
+    i = bad[-1] + 1
+    return math.inf if i >= len(x) else t[i]
+
+
+def pi4_recovery(controller: str, seed: int = 1, **kw) -> tuple[float, Log]:
+    _, _, log = fly(controller, 3.0, initial=PI4_START, estimator="ahrs", seed=seed, **kw)
+    tilts = [tilt_deg(tr.q_wb) for tr in log.truth]
+    return settle_time(log.t, tilts, 0.0, 2.0), log
+
+
+def altitude_step(controller: str, seed: int = 1, step: float = 1.0, hold_s: float = 3.0,
+                  after_s: float = 5.0, **kw) -> tuple[float, float, Log]:
+    """ALT_HOLD ``hold_s``, then TAKEOFF to the held estimate + ``step``. Returns (2 % settling
+    time after the step, overshoot %, log); truth heights relative to the truth at the step."""
+    k_step = int(round(hold_s / FRAME_DT))
+    state = {}
+
+    def on_frame(k, stack, plant):
+        if k == k_step:
+            est_alt = stack._hold_alt  # the height ALT_HOLD held (estimate)
+            stack.config = replace(stack.config, takeoff_altitude=est_alt + step)
+            state["h0"] = -plant.truth().p_w[2]
+            state["offset"] = est_alt - state["h0"]
+
+    modes = lambda k: Mode.ALT_HOLD if k < k_step else Mode.TAKEOFF  # noqa: E731
+    _, _, log = fly(controller, hold_s + after_s, modes=modes, seed=seed, on_frame=on_frame, **kw)
+    h0 = state["h0"]
+    t = [x - log.t[k_step - 1] for x in log.t[k_step:]]
+    h = [(-tr.p_w[2] - h0) / step for tr in log.truth[k_step:]]
+    # the final value: the mean of the last second (the estimate's offset from truth drifts
+    # slowly; 2 % is judged around where the loop actually settles)
+    h_f = sum(h[-50:]) / 50
+    settle = settle_time(t, h, h_f, 0.02)
+    over = max(0.0, (max(h) - h_f) * 100.0)
+    return settle, over, log
+
+
+def hover_rms(controller: str, seed: int = 1, seconds: float = 8.0, skip_s: float = 2.0,
+              **kw) -> tuple[float, Log]:
+    _, _, log = fly(controller, seconds, seed=seed, **kw)
+    k0 = int(round(skip_s / FRAME_DT))
+    tilts = [tilt_deg(tr.q_wb) for tr in log.truth[k0:]]
+    return math.sqrt(sum(x * x for x in tilts) / len(tilts)), log
+
+
+def roll_step(controller: str, seed: int = 1, deg: float = 20.0, hold_s: float = 2.0,
+              after_s: float = 2.0, **kw) -> tuple[dict, Log]:
+    """ALT_HOLD at 10 m; at ``hold_s`` the pilot's right stick to ask for ``deg`` of roll
+    (pilot tilt: θ = arcsin(K_s α), α = stick · α_max, toward east = roll right). Metrics on
+    the true roll angle: rise 10–90 %, overshoot (% of the step), settling into ±2°."""
+    af = load_airframe(AIRFRAME)
+    g = FlightStack(af).pilot.gains
+    stick = math.sin(math.radians(deg)) / g.k_s / g.alpha_max
+    k_step = int(round(hold_s / FRAME_DT))
+    pilot = lambda k: PilotCommand(y=stick if k >= k_step else 0.0, z=0.5)  # noqa: E731
+    _, _, log = fly(controller, hold_s + after_s, pilot=pilot, seed=seed, **kw)
+    t = [x - log.t[k_step - 1] for x in log.t[k_step:]]
+    roll = [math.degrees(quat_to_euler(tr.q_wb)[0]) for tr in log.truth[k_step:]]
+    target = math.degrees(quat_to_euler(log.out[-1].target.q_d)[0])
+    r10 = next((t[i] for i, v in enumerate(roll) if v >= 0.1 * target), math.inf)
+    r90 = next((t[i] for i, v in enumerate(roll) if v >= 0.9 * target), math.inf)
+    over = max(0.0, (max(roll) - target) / target * 100.0)
+    settle = settle_time(t, roll, target, 2.0)
+    return {"rise_s": r90 - r10, "overshoot_pct": over, "settle_s": settle,
+            "target_deg": target}, log
+
+
+def percentile(xs, p: float) -> float:
+    return float(np.percentile(np.asarray(xs), p))

@@ -1,0 +1,103 @@
+"""The tilting tri-rotor's flight stack: full pose control, pure (frame in, setpoint out).
+
+The tri-rotor is fully actuated (the tri-rotor study, §3): it can hold any attitude while it
+translates. Per radio frame:
+
+    estimate = estimator.update(frame)                        (position needs GPS: nav EKF)
+    pose_d   = trajectory(t) or a held pose                   PoseSetpoint, NED
+    wrench   = backstepping eq. (11) attitude + eq. (12) position  → [X Y Z L M N]
+    F_i, δ_i = nonlinear allocation eq. (14–17)
+    u_i      = f_mot⁻¹(√(F_i / k_T) / a, V_batt),   tilt_i = δ_i mapped onto [−1, 1]
+
+Commands come out as ``(u_1, u_2, u_3, s_1, s_2, s_3)``: the layout the plant's
+HIL_ACTUATOR_CONTROLS expects for a tilting airframe (motors, then tilt servos).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+from companion.allocation import TriRotorAllocation
+from companion.control import (AttitudeSetpoint, BacksteppingController, BacksteppingGains,
+                               PoseSetpoint, Wrench)
+from companion.estimate import Estimate
+from companion.flight import FrameOutput, make_estimator
+from companion.modes import Mode
+from mavhil.airframe import Airframe
+from mavhil.geometry import IDENTITY
+from mavhil.measurements import SensorFrame
+
+__all__ = ["TriRotorStack", "TriRotorConfig"]
+
+Trajectory = Callable[[float], PoseSetpoint]
+
+
+@dataclass(frozen=True)
+class TriRotorConfig:
+    estimator: str = "nav"
+    takeoff_altitude: float = 1.5  # m
+    land_rate: float = 0.5  # m/s
+
+
+@dataclass
+class TriRotorStack:
+    airframe: Airframe
+    config: TriRotorConfig = field(default_factory=TriRotorConfig)
+    trajectory: Trajectory | None = None  # plant time → pose; None: hold where the mode began
+
+    def __post_init__(self) -> None:
+        af = self.airframe
+        if af.tilt is None:
+            raise ValueError(f"airframe {af.name}: not a tilting airframe")
+        self.estimator = make_estimator(self.config.estimator)
+        self.law = BacksteppingController(BacksteppingGains(inertia=af.inertia, mass=af.mass))
+        self.allocation = TriRotorAllocation(af)
+        self.latency = 0.0
+        self._hold: PoseSetpoint | None = None
+        self._v_batt: float | None = None
+        self._mode = Mode.DISARMED
+
+    def step(self, frame: SensorFrame, mode: Mode, pilot, dt: float) -> FrameOutput:
+        est = self.estimator.update(frame, dt)
+        if frame.battery is not None:
+            self._v_batt = frame.battery.voltage
+        if mode != self._mode:
+            self._mode = mode
+            self.law.reset()
+            p = est.p_w or (0.0, 0.0, 0.0)
+            self._hold = PoseSetpoint(p_w=p)
+        n = self.airframe.n_rotors
+        if mode == Mode.DISARMED or est.p_w is None or est.v_w is None:
+            return FrameOutput((0.0,) * (2 * n), Wrench(), AttitudeSetpoint(est.q_wb), est, False)
+        pose = self._pose(est, mode, frame.t)
+        wrench = self.law.update(est, pose, dt)
+        out = self.allocation.allocate(wrench)
+        return FrameOutput(self._commands(out.thrusts, out.tilts), wrench,
+                           AttitudeSetpoint(pose.q_d, wrench.thrust), est, out.saturated)
+
+    def _pose(self, est: Estimate, mode: Mode, t: float) -> PoseSetpoint:
+        if self.trajectory is not None and mode == Mode.POSITION:
+            return self.trajectory(t)
+        hold = self._hold
+        if mode == Mode.TAKEOFF:
+            return replace(hold, p_w=(hold.p_w[0], hold.p_w[1], -self.config.takeoff_altitude))
+        if mode == Mode.LAND:
+            return replace(hold, p_w=(hold.p_w[0], hold.p_w[1], est.p_w[2] + 0.5),
+                           v_w=(0.0, 0.0, self.config.land_rate))
+        return hold
+
+    def _commands(self, thrusts, tilts) -> tuple[float, ...]:
+        af = self.airframe
+        motor, v_nom = af.motor, af.battery.nominal_v
+        v = self._v_batt or v_nom
+        u = [motor.command((max(f, 0.0) / af.k_T) ** 0.5 / motor.gain, v, v_nom) for f in thrusts]
+        lo, hi = af.tilt.min, af.tilt.max
+        s = [max(-1.0, min(1.0, 2.0 * (d - lo) / (hi - lo) - 1.0)) for d in tilts]
+        return tuple(u + s)
+
+    def landed(self, est: Estimate) -> bool:
+        return est.p_w is not None and -est.p_w[2] < 0.15
+
+    def level(self) -> PoseSetpoint:
+        return PoseSetpoint(q_d=IDENTITY)

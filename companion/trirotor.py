@@ -50,13 +50,22 @@ class TriRotorStack:
         af = self.airframe
         if af.tilt is None:
             raise ValueError(f"airframe {af.name}: not a tilting airframe")
-        self.estimator = make_estimator(self.config.estimator)
+        self.estimator = self._estimator(self.config.estimator)
         self.law = BacksteppingController(BacksteppingGains(inertia=af.inertia, mass=af.mass))
         self.allocation = TriRotorAllocation(af)
         self.latency = 0.0
         self._hold: PoseSetpoint | None = None
         self._v_batt: float | None = None
         self._mode = Mode.DISARMED
+
+    @staticmethod
+    def _estimator(name: str):
+        """The navigation EKF without its drag measurement: a tilting rotor's thrust has x/y
+        components, so the multirotor model f_xy = −k_d v_b/m does not hold here."""
+        if name != "nav":
+            return make_estimator(name)
+        from companion.estimators import NavEkf, NavEkfConfig
+        return NavEkf(NavEkfConfig(drag_c=0.0))
 
     def step(self, frame: SensorFrame, mode: Mode, pilot, dt: float) -> FrameOutput:
         est = self.estimator.update(frame, dt)

@@ -27,7 +27,7 @@ companion has not seen, and returns it; the clock then waits for the setpoint th
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from mavhil import wire
 from mavhil.link import Codec, Timesync
@@ -46,7 +46,12 @@ M = wire.M
 SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_INFO = 2, 4, 6
 MAV_TYPES = {"quadrotor": M.MAV_TYPE_QUADROTOR, "tricopter": M.MAV_TYPE_TRICOPTER,
              "hexarotor": M.MAV_TYPE_HEXAROTOR}
-STREAMS: tuple[StreamSpec, ...] = DEFAULT_STREAMS + (StreamSpec("NAMED_VALUE_FLOAT", 8, 2.0),)
+# The sensors with rates of their own are sent when they have a new sample (on demand), so a
+# 5 Hz GPS never falls between the beats of a 5 Hz stream clock.
+SENSOR_STREAMS = ("DISTANCE_SENSOR", "GPS_RAW_INT", "BATTERY_STATUS", "RAW_RPM")
+STREAMS: tuple[StreamSpec, ...] = tuple(
+    replace(s, on_demand=True) if s.name in SENSOR_STREAMS else s for s in DEFAULT_STREAMS
+) + (StreamSpec("NAMED_VALUE_FLOAT", 8, 2.0),)
 
 
 @dataclass(frozen=True)
@@ -85,13 +90,20 @@ class Delivery:
 
 
 class PlantEndpoint:
+    #: the streams the scheduler serves, and the message that anchors a frame (the lockstep
+    #: clock waits for the answer to each new one); a protocol variant overrides both
+    #: (sitl/px4hil.py: HIL_SENSOR)
+    STREAMS: tuple[StreamSpec, ...] = STREAMS
+    ANCHOR = "HIGHRES_IMU"
+
     def __init__(self, plant: Plant, radio: Radio, codec: Codec,
                  config: EndpointConfig | None = None):
         self.plant, self.radio, self.codec = plant, radio, codec
         self.config = config or EndpointConfig()
         self.airframe = frame = plant.airframe
         self.n = frame.n_rotors
-        self.scheduler = FrameScheduler(STREAMS, self.config.frame_rate, radio.up.config.bytes_per_s)
+        self.scheduler = FrameScheduler(self.STREAMS, self.config.frame_rate,
+                                        radio.up.config.bytes_per_s)
         self.fc = OnboardFlightController(frame)
         self.timesync = Timesync(period_s=None)
         self.stats = EndpointStats()
@@ -99,6 +111,7 @@ class PlantEndpoint:
         self._mav = codec.mav
         self._scratch = Codec(0, 0)  # reads frames the channel corrupted, to find their IMU
         self._frame: SensorFrame | None = None
+        self._latest: dict[str, object] = {}  # newest sample of each on-demand sensor stream
         self._frame_usec: dict[bytes, int] = {}
         self._seen_usec = -1
         self._last_command_t = 0.0
@@ -177,10 +190,15 @@ class PlantEndpoint:
         self._frame = sample = sensors.sample(truth) if sensors is not None else \
             ideal_frame(truth)
         self.stats.frames += 1
+        for name, value in zip(SENSOR_STREAMS, (sample.range, sample.gps, sample.battery,
+                                                sample.rotor_speeds)):
+            if value is not None:  # a new sample: newest wins if the last one still waits
+                self._latest[name] = value
+                self.scheduler.offer(name)
         packets = self.scheduler.plan(plant.t, self._encode)
         if packets:
             blob = b"".join(p for _, p in packets)
-            if any(name == "HIGHRES_IMU" for name, _ in packets):
+            if any(name == self.ANCHOR for name, _ in packets):
                 self._frame_usec[blob] = wire.usec(sample.imu.t)
             self.radio.up.send(blob, plant.t)
         return sample
@@ -191,16 +209,15 @@ class PlantEndpoint:
             return enc(wire.highres_imu(mav, f.imu, f.baro))
         if name == "ATTITUDE_QUATERNION":
             return enc(wire.attitude_quaternion(mav, f.attitude)) if f.attitude else b""
+        latest = self._latest
         if name == "DISTANCE_SENSOR":
-            return enc(wire.distance_sensor(mav, f.range)) if f.range else b""
+            return enc(wire.distance_sensor(mav, latest[name]))
         if name == "GPS_RAW_INT":
-            return enc(wire.gps_raw_int(mav, f.gps, self.config.home)) if f.gps else b""
+            return enc(wire.gps_raw_int(mav, latest[name], self.config.home))
         if name == "BATTERY_STATUS":
-            return enc(wire.battery_status(mav, f.battery, self.airframe.battery.cells)) \
-                if f.battery else b""
+            return enc(wire.battery_status(mav, latest[name], self.airframe.battery.cells))
         if name == "RAW_RPM":
-            speeds = f.rotor_speeds or ()
-            return b"".join(enc(wire.raw_rpm(mav, i, w)) for i, w in enumerate(speeds))
+            return b"".join(enc(wire.raw_rpm(mav, i, w)) for i, w in enumerate(latest[name]))
         if name == "RADIO_STATUS":
             s = self.radio.status(self.plant.t)
             return enc(mav.radio_status_encode(s.rssi, s.remrssi, s.txbuf, s.noise, s.remnoise,
@@ -227,7 +244,7 @@ class PlantEndpoint:
                                 if v > self._seen_usec}
         if usec is None:  # corrupted or duplicated copy: does it still carry a new IMU?
             for msg in self._scratch.decode(data):
-                if msg.get_type() == "HIGHRES_IMU":
+                if msg.get_type() == self.ANCHOR:
                     usec = msg.time_usec
                     break
         if usec is None or usec <= self._seen_usec:

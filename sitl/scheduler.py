@@ -47,12 +47,16 @@ ONESHOT = "ONESHOT"
 @dataclass(frozen=True)
 class StreamSpec:
     """One periodic stream. ``priority`` 0 is the most important; ``rate_hz`` None = every
-    frame; ``essential`` streams are served before all others, not overtaken by aged ones."""
+    frame; ``essential`` streams are served before all others, not overtaken by aged ones.
+    An ``on_demand`` stream follows its source instead of a clock (a sensor with its own rate,
+    whose samples must neither be dropped by a phase mismatch nor sent twice): it falls due
+    each frame a new value was offered, and ``rate_hz`` only documents the nominal rate."""
 
     name: str
     priority: int
     rate_hz: float | None = None
     essential: bool = False
+    on_demand: bool = False  # due only when :meth:`FrameScheduler.offer` says a new value exists
 
     def __post_init__(self) -> None:
         if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
@@ -97,7 +101,8 @@ class StreamStats:
 
 
 class _Stream:
-    __slots__ = ("spec", "index", "period", "k", "t0", "pending_since", "size", "stats")
+    __slots__ = ("spec", "index", "period", "k", "t0", "pending_since", "size", "stats",
+                 "offered")
 
     def __init__(self, spec: StreamSpec, index: int):
         self.spec = spec
@@ -108,6 +113,7 @@ class _Stream:
         self.pending_since: int | None = None
         self.size: int | None = None  # last encoded size [bytes]
         self.stats = StreamStats()
+        self.offered = False  # on-demand streams: a new value since the last plan
 
 
 class FrameScheduler:
@@ -178,6 +184,10 @@ class FrameScheduler:
         self._oneshots.append((priority, self.frame, packet))
         self.stats[ONESHOT].due += 1
 
+    def offer(self, name: str) -> None:
+        """An on-demand stream has a new value: it falls due in the next plan."""
+        self._by_name[name].offered = True
+
     def pending(self) -> list[str]:
         """Names of the streams waiting to be sent (in declaration order)."""
         return [s.spec.name for s in self._streams if s.pending_since is not None]
@@ -199,7 +209,9 @@ class FrameScheduler:
 
         # which streams fall due now
         for s in self._streams:
-            if s.period is None:
+            if s.spec.on_demand:
+                due, s.offered = s.offered, False
+            elif s.period is None:
                 due = True
             else:
                 if s.t0 is None:

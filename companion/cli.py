@@ -55,9 +55,13 @@ def build(s: dict):
     from mavhil.link import Signing, open_link
 
     airframe = load_airframe(s["airframe"])
-    config = FlightConfig(controller=s["controller"], estimator=s["estimator"],
-                          delay_compensation=bool(s["delay_compensation"]))
-    stack = FlightStack(airframe, config)
+    if airframe.tilting:  # fully actuated: backstepping pose control, nonlinear allocation
+        from companion.trirotor import TriRotorStack
+        stack = TriRotorStack(airframe)
+    else:
+        config = FlightConfig(controller=s["controller"], estimator=s["estimator"],
+                              delay_compensation=bool(s["delay_compensation"]))
+        stack = FlightStack(airframe, config)
     signing = Signing.from_key_file(s["signing_key"]) if s["signing_key"] else None
     tlog = s["tlog"]
     vehicle = open_link(s["vehicle"], source_system=1, source_component=191, signing=signing,

@@ -7,7 +7,9 @@ the last one; the stack computes, and one setpoint goes back at once carrying th
 (``--output attitude``). The compute time of each frame is measured.
 
 GCS link (we speak for the vehicle, sysid 1 component 1): MANUAL_CONTROL, COMMAND_LONG
-(arm/disarm, force disarm 21196, set mode, take-off, land), the PARAM protocol, HEARTBEAT in;
+(arm/disarm, force disarm 21196, set mode, take-off, land), SET_ATTITUDE_TARGET (scripted
+flights: flown in place of the pilot's tilt while it keeps coming), the PARAM protocol,
+HEARTBEAT in;
 HEARTBEAT (armed flag, custom_mode = companion/modes.py's table), SYS_STATUS, ATTITUDE,
 ATTITUDE_QUATERNION, ATTITUDE_TARGET, LOCAL_POSITION_NED, SERVO_OUTPUT_RAW, NAMED_VALUE_FLOAT
 (loop time, latency), STATUSTEXT, COMMAND_ACK, PARAM_VALUE out.
@@ -36,6 +38,7 @@ __all__ = ["CompanionNode", "NodeStats"]
 M = wire.M
 FORCE_DISARM = 21196
 REAL32 = M.MAV_PARAM_TYPE_REAL32
+GCS_TARGET_HOLD_S = 0.5  # s, a GCS SET_ATTITUDE_TARGET is flown this long after it arrives
 
 
 @dataclass
@@ -77,15 +80,18 @@ class CompanionNode:
         self._last_gcs: float | None = None
         self._last_gcs_hb = -math.inf
         self._out = None
+        self._gcs_target: tuple | None = None  # (q_d, thrust or None, held until) from the GCS
         self._battery_v: float | None = None
         self._last_frame_t: float | None = None
         self._param_cursor: int | None = None
 
     def _make_params(self) -> ParamTable:
-        """Every gain and limit: the attitude law's, altitude, pilot, position, failsafes."""
+        """Every gain and limit: the attitude law's, altitude, pilot, position, failsafes (the
+        tri-rotor's stack has only the law and its config)."""
         table, stack, sup = ParamTable(), self.stack, self.supervisor
-        prefix = {"pid": "PID", "quaternion": "TPD", "nonlinear": "NL", "backstepping": "BS",
-                  "lqr": "LQR"}[stack.config.controller]
+        prefix = {"PidController": "PID", "TiltPdController": "TPD",
+                  "NonlinearController": "NL", "BacksteppingController": "BS",
+                  "LqrController": "LQR"}[type(stack.law).__name__]
 
         def set_law(gains):
             stack.law = type(stack.law)(gains)
@@ -105,10 +111,11 @@ class CompanionNode:
         def set_flight(config):
             stack.config = config
 
-        table.add_dataclass(prefix, lambda: stack.law.gains, set_law)
-        table.add_dataclass("ALT", lambda: stack.alt_ctl.gains, set_alt, skip=("mass",))
-        table.add_dataclass("PLT", lambda: stack.pilot.gains, set_pilot)
-        table.add_dataclass("POS", lambda: stack.position.gains, set_pos, skip=("mass",))
+        table.add_dataclass(prefix, lambda: stack.law.gains, set_law, skip=("mass",))
+        if hasattr(stack, "alt_ctl"):  # the multirotor stack's outer loops
+            table.add_dataclass("ALT", lambda: stack.alt_ctl.gains, set_alt, skip=("mass",))
+            table.add_dataclass("PLT", lambda: stack.pilot.gains, set_pilot)
+            table.add_dataclass("POS", lambda: stack.position.gains, set_pos, skip=("mass",))
         table.add_dataclass("FS", lambda: sup.config, set_modes)
         table.add_dataclass("FLT", lambda: stack.config, set_flight)
         return table
@@ -129,6 +136,11 @@ class CompanionNode:
     def poll(self, timeout: float) -> None:
         links = [self.vehicle] + ([self.gcs] if self.gcs is not None else [])
         ready, _, _ = select.select([link.fileno() for link in links], [], [], timeout)
+        self.service()
+
+    def service(self) -> None:
+        """Handle what both links hold now, then the housekeeping: :meth:`poll` without the
+        wait, for a caller that does its own waiting (a scripted flight, an in-process rig)."""
         for msg in self.vehicle.recv():
             self._vehicle_message(msg)
         if self.gcs is not None:
@@ -191,6 +203,8 @@ class CompanionNode:
         sup = self.supervisor
         mode = sup.update(self._status(imu.t))
         pilot = self.pilot if not sup.gcs_failsafe else PilotCommand(z=0.5)
+        if not sup.gcs_failsafe:
+            pilot = self._target_pilot(imu.t) or pilot
         out = self.stack.step(frame, mode, pilot, dt)
         self._out = out
         alt = out.estimate.altitude
@@ -241,6 +255,8 @@ class CompanionNode:
                 self._param_value(names[msg.param_index])
         elif kind == "PARAM_SET":
             self._param_set(msg)
+        elif kind == "SET_ATTITUDE_TARGET":
+            self._gcs_attitude(msg)
 
     def _manual(self, msg) -> None:
         values = (msg.x, msg.y, msg.z, msg.r)
@@ -253,6 +269,58 @@ class CompanionNode:
         self.pilot = PilotCommand(msg.x / 1000.0, msg.y / 1000.0, max(0.0, msg.z / 1000.0),
                                   msg.r / 1000.0)
         self._last_gcs = self.now()
+
+    def _gcs_attitude(self, msg) -> None:
+        """SET_ATTITUDE_TARGET from the GCS (scripted flights): the attitude ``q`` (and, unless
+        the type_mask ignores it, the thrust 0..1 of full thrust) replaces the pilot's tilt,
+        heading (and throttle) while the targets keep coming — each holds for
+        ``GCS_TARGET_HOLD_S`` of companion time. Rates in it are not used. A NaN, infinite
+        or non-unit quaternion, or a thrust outside [0, 1], is refused with a STATUSTEXT."""
+        mask = msg.type_mask
+        q = tuple(float(c) for c in msg.q)
+        thrust = None if mask & 64 else float(msg.thrust)
+        why = ""
+        if not all(math.isfinite(c) for c in q):
+            why = "NaN in quaternion"
+        elif abs(math.sqrt(sum(c * c for c in q)) - 1.0) > 1e-3:
+            why = "quaternion not unit"
+        elif thrust is not None and not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+            why = "thrust not in [0, 1]"
+        elif mask & 128:
+            why = "attitude ignored by type_mask"
+        if why:
+            self.stats.refused_gcs += 1
+            self._text(4, f"SET_ATTITUDE_TARGET refused: {why}")
+            return
+        n = math.sqrt(sum(c * c for c in q))
+        self._gcs_target = (tuple(c / n for c in q), thrust, self.now() + GCS_TARGET_HOLD_S)
+        self._last_gcs = self.now()
+
+    def _target_pilot(self, now: float) -> PilotCommand | None:
+        """The PilotCommand that makes the stack fly the GCS attitude target (None: none held).
+
+        ``q_d = q_tilt ⊗ q_z(ψ)`` (companion/control/pilot.py) split: ``ψ/2 = atan2(q_z, q_w)``,
+        ``q_tilt = [a, b, c, 0]`` with ``a = √(q_w² + q_z²)``, ``(b, c)`` the x, y parts rotated
+        back by ψ; tilt ``θ = 2 atan2(√(b² + c²), a)`` toward the bearing ``γ = atan2(b, −c)``;
+        the stick is ``ρ (cos(γ − ψ_p), sin(γ − ψ_p))`` with ``ρ = sin θ / (K_s α_max)``
+        (stick_to_tilt and θ = arcsin(K_s α) inverted); the heading is set on the pilot law."""
+        target = self._gcs_target
+        if target is None or now > target[2]:
+            return None
+        (w, x, y, z), thrust, _ = target
+        half = math.atan2(z, w)
+        cz, sz = math.cos(half), math.sin(half)
+        a = math.hypot(w, z)
+        b, c = cz * x - sz * y, sz * x + cz * y
+        theta = 2.0 * math.atan2(math.hypot(b, c), a)
+        gamma = math.atan2(b, -c)
+        pilot_law = self.stack.pilot
+        g = pilot_law.gains
+        rho = min(1.0, math.sin(theta) / (g.k_s * g.alpha_max)) if theta > 0.0 else 0.0
+        bearing = gamma - self.stack.config.pilot_heading
+        pilot_law.yaw = (2.0 * half + math.pi) % (2.0 * math.pi) - math.pi
+        return PilotCommand(rho * math.cos(bearing), rho * math.sin(bearing),
+                            self.pilot.z if thrust is None else thrust, 0.0)
 
     def _command(self, msg) -> None:
         cmd, sup = msg.command, self.supervisor

@@ -21,6 +21,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sitl": ("sitl.cli", "the plant: physics, sensors, radio emulation, MAVLink endpoint"),
     "companion": ("companion.cli", "the brain: estimation, control, allocation, modes, failsafes"),
     "gcs": ("gcs.cli", "the pilot console (Textual): fly by tilt, telemetry, parameters"),
+    "fly": ("mavhil.flights.fly_cli", "a scripted, deterministic flight scored against its criteria"),
     "airframes": ("mavhil.airframes_cli", "list the bundled airframes and their key figures"),
 }
 

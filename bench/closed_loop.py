@@ -1,0 +1,100 @@
+"""Closed-loop benchmark: the whole stack flying, over UDP and in-process.
+
+A 30 s flight of the 1.25 kg quad (take-off to 1.5 m, hover, a pilot tilt step): plant at
+1000 Hz physics with realistic sensors, the 50 Hz radio (20 ms each way), MAVLink both ways,
+the companion's EKF and quaternion PD, the scripted ground station. Prints:
+
+- the real-time factor of the lockstep flight over loopback UDP (plant + ground station in one
+  thread, the companion in another), target ≥ 50×, and the same in-process (no sockets);
+- the stack's added latency in real time: the same flight paced by the wall clock for
+  ``--realtime-s`` seconds; measured loop latency (sample → applied, the plant's clock) minus
+  the configured 40 ms (median and p99; targets ≤ 1 ms, ≤ 3 ms);
+- the companion's compute time per frame (p99, from the UDP flight).
+
+``--json``: the last line is ``{"udp_realtime_factor", "inprocess_realtime_factor",
+"added_latency_ms_p50", "added_latency_ms_p99", "compute_us_p99"}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tomllib
+
+import mavhil  # noqa: F401
+from mavhil.flights.run import run_scenario
+from mavhil.flights.scenario import parse_scenario
+
+FLIGHT = """
+name = "bench"
+duration_s = {duration}
+seed = 5
+[vehicle]
+airframe = "quad-1250"
+sensors = "realistic"
+[companion]
+estimator = "ekf"
+controller = "quaternion"
+[link]
+latency_ms = 20.0
+[[timeline]]
+t = 2.0
+action = "takeoff"
+altitude = 1.5
+[[timeline]]
+t = {tilt}
+action = "pilot"
+x = 0.2
+[[timeline]]
+t = {level}
+action = "pilot"
+x = 0.0
+"""
+
+
+def scenario(duration: float):
+    text = FLIGHT.format(duration=duration, tilt=min(duration, 10.0), level=min(duration, 12.0))
+    return parse_scenario(tomllib.loads(text), "bench")
+
+
+def pct(xs, q):
+    s = sorted(xs)
+    return s[min(len(s) - 1, int(q * len(s)))] if s else float("nan")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--duration-s", type=float, default=30.0)
+    p.add_argument("--realtime-s", type=float, default=10.0)
+    p.add_argument("--json", action="store_true")
+    a = p.parse_args()
+    sc = scenario(a.duration_s)
+    udp = run_scenario(sc, in_process=False)
+    inproc = run_scenario(sc, in_process=True)
+    rt = run_scenario(scenario(a.realtime_s), in_process=False, clock="realtime")
+    configured = (sc.link.up.latency_ms + sc.link.down.latency_ms) * 1e-3
+    added = [(x - configured) * 1e3 for x in rt.latencies]
+    out = {
+        "udp_realtime_factor": round(udp.realtime_factor, 2),
+        "inprocess_realtime_factor": round(inproc.realtime_factor, 2),
+        "added_latency_ms_p50": round(pct(added, 0.5), 3),
+        "added_latency_ms_p99": round(pct(added, 0.99), 3),
+        "compute_us_p99": round(pct(udp.compute_us, 0.99), 1),
+    }
+    print(f"closed loop, {a.duration_s:g} s flight (quad-1250, EKF, quaternion PD, 1 kHz "
+          f"physics, 50 Hz radio 20 ms each way)")
+    print(f"  UDP lockstep:        {out['udp_realtime_factor']:7.1f}× real time "
+          f"({udp.wall_s:.2f} s wall; target ≥ 50×)")
+    print(f"  in-process lockstep: {out['inprocess_realtime_factor']:7.1f}× real time "
+          f"({inproc.wall_s:.2f} s wall)")
+    print(f"  real time, {a.realtime_s:g} s: added latency median "
+          f"{out['added_latency_ms_p50']:.3f} ms, p99 {out['added_latency_ms_p99']:.3f} ms "
+          f"(targets ≤ 1, ≤ 3 ms; {len(added)} setpoints)")
+    print(f"  companion compute: median {pct(udp.compute_us, 0.5):.0f} µs, p99 "
+          f"{out['compute_us_p99']:.0f} µs per frame")
+    if a.json:
+        print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,115 @@
+"""``mavhil fly SCENARIO``: a scripted, deterministic flight, scored against its criteria.
+
+SCENARIO is a TOML file or the name of a bundled one (``mavhil fly --list``). The plant, the
+companion and a scripted ground station run in lockstep over loopback UDP (``--in-process``:
+the same without sockets); the flight is scored from the plant's truth (mavhil/flights/
+score.py) and printed as a table, or with ``--json`` as one JSON object whose top-level
+``"passed"`` is the verdict. Exit status 0 when the criteria pass, 1 when they fail.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+__all__ = ["add_arguments", "run", "plot"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                   help="scenario TOML file or bundled name")
+    p.add_argument("--list", action="store_true", help="list the bundled scenarios and exit")
+    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.add_argument("--in-process", action="store_true",
+                   help="no sockets: plant, companion and ground station in one thread")
+    p.add_argument("--tlog", metavar="DIR", default=None,
+                   help="keep the MAVLink logs of every link in DIR")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="draw attitude, altitude, motors, latency and the path (matplotlib)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mavhil.flights.run import run_scenario
+    from mavhil.flights.scenario import bundled_scenarios, load_scenario
+    from mavhil.flights.score import score, summary_table, to_jsonable
+
+    if args.list:
+        for name in bundled_scenarios():
+            sc = load_scenario(name)
+            print(f"{name:<22} {sc.duration_s:>5g} s  {sc.description}")
+        return 0
+    if not args.scenario:
+        print("mavhil fly: give a SCENARIO (file or bundled name) or --list", file=sys.stderr)
+        return 2
+    if args.plot:
+        _matplotlib()  # fail before flying, not after
+    sc = load_scenario(args.scenario)
+    result = run_scenario(sc, in_process=args.in_process, tlog_dir=args.tlog,
+                          progress=sys.stderr.isatty())
+    report = score(result)
+    if args.json:
+        print(json.dumps(to_jsonable(report)))
+    else:
+        print(summary_table(report))
+    if args.plot:
+        plot(result, args.plot)
+        if not args.json:
+            print(f"plot written to {args.plot}")
+    return 0 if report["passed"] else 1
+
+
+def _matplotlib():
+    try:
+        import matplotlib
+    except ImportError:
+        raise SystemExit("mavhil fly --plot needs matplotlib: pip install 'mavhil[plot]'") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot(result, path: str) -> None:
+    """Attitude and altitude against their targets, motor commands, latency, the 3-D path."""
+    import numpy as np
+
+    from mavhil.geometry import quat_to_euler
+
+    plt = _matplotlib()
+    log = result.log
+    t = np.asarray(log.t)
+    eul = np.degrees([quat_to_euler(q) for q in log.q_wb])
+    p = np.asarray(log.p_w)
+    fig = plt.figure(figsize=(12, 10))
+    ax = fig.add_subplot(3, 2, 1)
+    for i, name in enumerate(("roll", "pitch", "yaw")):
+        ax.plot(t, eul[:, i], label=name)
+    if log.targets:
+        tt = np.asarray([x[0] for x in log.targets])
+        te = np.degrees([quat_to_euler(x[1]) for x in log.targets])
+        for i, name in enumerate(("roll", "pitch", "yaw")):
+            ax.plot(tt, te[:, i], "--", label=f"{name} target")
+    ax.set(title="attitude (deg)", xlabel="t (s)")
+    ax.legend(fontsize=7)
+    ax = fig.add_subplot(3, 2, 2)
+    ax.plot(t, -p[:, 2], label="altitude")
+    from mavhil.flights.score import _altitude_targets
+    ax.plot(t, _altitude_targets(result, t), "--", label="target")
+    ax.set(title="altitude (m)", xlabel="t (s)")
+    ax.legend(fontsize=7)
+    ax = fig.add_subplot(3, 2, 3)
+    m = np.asarray(log.motors)
+    for i in range(m.shape[1]):
+        ax.plot(t, m[:, i], label=f"u{i}")
+    ax.set(title="motor commands", xlabel="t (s)")
+    ax.legend(fontsize=7)
+    ax = fig.add_subplot(3, 2, 4)
+    ax.plot(t, np.asarray(log.latency) * 1e3)
+    ax.set(title="loop latency (ms)", xlabel="t (s)")
+    ax = fig.add_subplot(3, 2, 5, projection="3d")
+    ax.plot(p[:, 1], p[:, 0], -p[:, 2])
+    ax.set(title="path", xlabel="east (m)", ylabel="north (m)", zlabel="up (m)")
+    fig.suptitle(f"{result.scenario.name} ({result.transport})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

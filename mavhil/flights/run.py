@@ -1,0 +1,562 @@
+"""Running a scenario: the plant, the companion and a scripted ground station, in lockstep.
+
+The real pieces, wired as the programs wire them:
+
+- the plant: ``sitl.plant.Plant`` (with the scenario's wind, disturbance pulses, motor gains,
+  initial state and model errors: the plant's mass and inertia are scaled, the companion flies
+  the nominal airframe), ``SensorSuite``, ``Radio`` and ``PlantEndpoint`` driven by
+  ``sitl.server.SitlServer`` on its lockstep clock;
+- the companion: ``companion.node.CompanionNode`` around a ``FlightStack`` and ``Supervisor``;
+- the ground station: :class:`ScriptedGcs`, a MAVLink 2 peer (sysid 255, component 190) that
+  plays the scenario's timeline.
+
+Two transports: **UDP** (loopback, ephemeral ports; the plant and the ground station in the
+calling thread, the companion in a thread of its own) and **in-process** (the same links over
+socket-free memory transports, everything in the calling thread: the plant's read of its link
+runs the companion on what it was sent). Both are deterministic under the seed and give the
+same truth (tests/flights/test_determinism.py), because:
+
+- the companion's clock (``CompanionNode(wall=…)``) is plant time: the ground station sets it
+  to ``t_k`` at each frame ``k`` before it talks, so every failsafe timer counts plant time and
+  a lockstep flight never looks silent;
+- the ground station acts at frame boundaries of plant time (its events fire at the first frame
+  with ``t_k ≥ t``; MANUAL_CONTROL every ``gcs_period_frames`` frames, HEARTBEAT at 1 Hz) and
+  ends each turn with a PARAM_REQUEST_READ, waiting for its PARAM_VALUE: the companion handles
+  the ground station's messages before the frame's sensor data reaches it, in both transports;
+- over UDP a lock keeps the clock from moving while the companion is handling a message.
+
+Truth is recorded from ``plant.truth()`` at every frame (exact floats: HIL_STATE_QUATERNION
+rounds to float32 and millimetres), the companion's ATTITUDE_TARGET, STATUSTEXT, COMMAND_ACK
+and HEARTBEAT modes as the ground station receives them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+import socket
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from mavhil import wire
+from mavhil.errors import ConfigError
+from mavhil.flights.scenario import Scenario
+from mavhil.link import Codec, Link, LinkStats, Timesync, TlogWriter, open_link, parse_address
+from mavhil.link.transport import Transport
+
+__all__ = ["FlightLog", "FlightResult", "FlightError", "ScriptedGcs", "PlantRig", "build_plant",
+           "run_scenario"]
+
+M = wire.M
+FORCE_DISARM = 21196
+
+
+class FlightError(RuntimeError):
+    """A scripted flight could not run (a peer stopped answering, a thread died)."""
+
+
+# ---------------------------------------------------------------- records
+
+
+@dataclass
+class FlightLog:
+    """Per frame (plant time t_k, s): truth and what the plant held; plus what the GCS saw."""
+
+    t: list = field(default_factory=list)
+    p_w: list = field(default_factory=list)
+    v_w: list = field(default_factory=list)
+    q_wb: list = field(default_factory=list)
+    omega_b: list = field(default_factory=list)
+    motors: list = field(default_factory=list)  # commands u_i the plant holds
+    latency: list = field(default_factory=list)  # s, newest loop latency (NaN before any)
+    on_ground: list = field(default_factory=list)
+    targets: list = field(default_factory=list)  # (t, q_d, thrust 0..1) from ATTITUDE_TARGET
+    texts: list = field(default_factory=list)  # (t, severity, text)
+    acks: list = field(default_factory=list)  # (t, command, result)
+    modes: list = field(default_factory=list)  # (t, custom_mode) when it changes
+    fired: list = field(default_factory=list)  # (t, event name, action)
+    stick: list = field(default_factory=list)  # per frame: the GCS's (x, y, z, r)
+    attitude_cmd: list = field(default_factory=list)  # per frame: q_d streamed, or None
+
+
+@dataclass
+class FlightResult:
+    scenario: Scenario
+    transport: str  # "udp" | "in-process"
+    log: FlightLog
+    wall_s: float
+    frames: int
+    latencies: list  # s, every applied setpoint's loop latency
+    compute_us: list  # µs, companion per sensor frame
+    up_lost: int
+    down_lost: int
+    lockstep_timeouts: int
+    commands_refused: int
+    commands_stale: int
+    motor_cuts: int
+    plant_events: list  # (t, kind, text)
+    setpoints: int
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.log.t[-1] / self.wall_s if self.wall_s > 0 and self.log.t else math.nan
+
+
+# ---------------------------------------------------------------- the plant
+
+
+@dataclass
+class PlantRig:
+    plant: object
+    endpoint: object
+    radio: object
+    sensor_config: object
+    nominal: object  # the airframe the companion flies
+
+
+def build_plant(scenario: Scenario, codec: Codec) -> PlantRig:
+    """Plant, sensors, radio and endpoint from the scenario (``sitl.cli.build`` with hooks for
+    wind, disturbances, motor gains, initial state and model errors). Random streams: one
+    generator from the seed, spawned into sensors, radio and wind."""
+    from mavhil.airframe import load_airframe
+    from sitl.endpoint import EndpointConfig, PlantEndpoint
+    from sitl.environment import ConstantWind, Disturbance, DrydenWind, GustWind, NoWind
+    from sitl.plant import InitialState, Plant
+    from sitl.radio import ChannelConfig, Radio
+    from sitl.sensors import SensorConfig, SensorSuite
+    from sitl.state import ActuatorCommand
+
+    v, src = scenario.vehicle, scenario.source_file
+    nominal = load_airframe(v.airframe)
+    frame = replace(nominal, mass=nominal.mass * v.mass_scale,
+                    inertia=tuple(i * s for i, s in zip(nominal.inertia, v.inertia_scale)))
+    rng_sensors, rng_radio, rng_wind = np.random.default_rng(scenario.seed).spawn(3)
+    config = SensorConfig.ideal() if v.sensors == "ideal" else SensorConfig()
+    sensors = SensorSuite(frame, config, rng_sensors, 1.0 / v.physics_rate)
+    w = scenario.wind
+    wind = {"none": lambda: NoWind(), "constant": lambda: ConstantWind(w.mean),
+            "gust": lambda: GustWind(w.mean, w.sigma, w.tau, rng_wind),
+            "dryden": lambda: DrydenWind(w.mean, w.sigma, w.length, w.airspeed, rng_wind)}[w.kind]()
+    pulses = [Disturbance(p.start, p.duration, p.force_b, p.torque_b)
+              for p in scenario.disturbances]
+    ini = scenario.initial
+    try:
+        plant = Plant(frame, physics_rate=v.physics_rate, wind=wind, disturbances=pulses,
+                      sensors=sensors, motor_gains=v.motor_gains,
+                      initial=InitialState(p_w=ini.position, v_w=ini.velocity, q_wb=ini.q_wb,
+                                           omega_b=ini.rates))
+    except ValueError as exc:
+        raise ConfigError(src, "initial", str(exc)) from None
+    if ini.mode is not None:
+        # flying when the scenario begins: hold the hover command until the first setpoint
+        gains = v.motor_gains or (frame.motor.gain,) * frame.n_rotors
+        vb, vn = plant.battery.voltage, frame.battery.nominal_v
+        u = tuple(frame.motor.command(frame.hover_omega() / a, vb, vn) for a in gains)
+        plant.set_command(ActuatorCommand(u, (), True))
+    try:
+        radio = Radio(ChannelConfig(**scenario.link.up.channel_kwargs()),
+                      ChannelConfig(**scenario.link.down.channel_kwargs()), rng_radio,
+                      scenario.link.rate)
+    except ConfigError as exc:
+        raise ConfigError(src, "link", exc.problem) from None
+    endpoint = PlantEndpoint(plant, radio, codec,
+                             EndpointConfig(command_timeout_s=v.command_timeout_s,
+                                            frame_rate=scenario.link.rate))
+    return PlantRig(plant, endpoint, radio, config, nominal)
+
+
+def _flight_server_class():
+    from sitl.server import SitlServer
+
+    class FlightServer(SitlServer):
+        """SitlServer whose every frame also runs ``on_frame`` (record truth, the GCS's turn)."""
+
+        on_frame = None
+
+        def _frame(self) -> None:
+            super()._frame()
+            self.on_frame()
+
+    return FlightServer
+
+
+# ---------------------------------------------------------------- in-process links
+
+
+class MemoryTransport(Transport):
+    """A socket-free transport: ``write`` appends to the peer's inbox; ``read`` first runs
+    ``pump`` (the in-process companion handling what it was sent), then takes the inbox."""
+
+    kind = "memory"
+
+    def __init__(self, name: str):
+        self.addr = name
+        self.max_reads = 1 << 30
+        self.last_source = None
+        self.inbox: deque[bytes] = deque()
+        self.peer: MemoryTransport | None = None
+        self.pump = None
+        self._r, self._w = socket.socketpair()  # a descriptor for select (never readable)
+
+    def fileno(self) -> int:
+        return self._r.fileno()
+
+    def read(self) -> list[bytes]:
+        if self.pump is not None:
+            self.pump()
+        out = list(self.inbox)
+        self.inbox.clear()
+        return out
+
+    def write(self, buf) -> bool:
+        self.peer.inbox.append(bytes(buf))
+        return True
+
+    def close(self) -> None:
+        self._r.close()
+        self._w.close()
+
+
+def _memory_link(name: str, sysid: int, compid: int, tlog: str | None) -> Link:
+    writer = TlogWriter(tlog) if tlog else None
+    stats = LinkStats(clock=time.monotonic, detailed=False)
+    codec = Codec(sysid, compid, None, stats=stats, tlog=writer)
+    return Link(parse_address("udpin:127.0.0.1:0"), MemoryTransport(name), codec,
+                Timesync(period_s=None), clock=time.monotonic, tlog=writer,
+                owns_tlog=writer is not None)
+
+
+def _pair(a: Link, b: Link) -> None:
+    a.transport.peer, b.transport.peer = b.transport, a.transport
+
+
+# ---------------------------------------------------------------- the ground station
+
+
+class ScriptedGcs:
+    """Plays the timeline at plant time. ``turn(t, k)`` once per frame: fire the events due,
+    advance ramps, send MANUAL_CONTROL (every ``period_frames`` frames or when an event fired;
+    HEARTBEAT at 1 Hz) and the attitude target being streamed, then PARAM_REQUEST_READ, and
+    ``sync(n)`` — return once the companion has handled all of it (n PARAM_VALUE replies)."""
+
+    def __init__(self, scenario: Scenario, link: Link, sync, log: FlightLog,
+                 period_frames: int = 2):
+        self.scenario, self.link, self.sync, self.log = scenario, link, sync, log
+        self.period = period_frames
+        self.events = list(scenario.timeline)
+        self.next_event = 0
+        self.stick = dict(zip("xyzr", scenario.initial.pilot))
+        self.ramps: dict[str, tuple[float, float, float, float]] = {}
+        self.attitude: tuple | None = None  # (q_d, thrust or None)
+        self.alive = True
+        self._last_hb = -math.inf
+        self._mode = None
+
+    def turn(self, t: float, k: int) -> None:
+        mav = self.link.mav
+        msgs = []
+        if k == 0:
+            for name, value in self.scenario.companion.params:
+                msgs.append(mav.param_set_encode(1, 1, name.encode(), value,
+                                                 M.MAV_PARAM_TYPE_REAL32))
+        fired = False
+        while self.next_event < len(self.events) and self.events[self.next_event].t <= t + 1e-9:
+            ev = self.events[self.next_event]
+            self.next_event += 1
+            msgs.extend(self._fire(ev, t))
+            self.log.fired.append((t, ev.name, ev.action))
+            fired = True
+        for axis, (t0, v0, t1, v1) in list(self.ramps.items()):
+            s = 1.0 if t >= t1 else (t - t0) / (t1 - t0)
+            self.stick[axis] = v0 + s * (v1 - v0)
+            if s >= 1.0:
+                del self.ramps[axis]
+        talk = fired or k % self.period == 0
+        self.log.stick.append((self.stick["x"], self.stick["y"], self.stick["z"], self.stick["r"]))
+        self.log.attitude_cmd.append(self.attitude[0] if self.attitude is not None else None)
+        if self.alive and talk:
+            if t - self._last_hb >= 1.0 - 1e-9:
+                self._last_hb = t
+                msgs.append(mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                 M.MAV_STATE_ACTIVE))
+            s = self.stick
+            msgs.append(mav.manual_control_encode(1, round(1000 * s["x"]), round(1000 * s["y"]),
+                                                  round(1000 * s["z"]), round(1000 * s["r"]), 0))
+        if self.alive and talk and self.attitude is not None:
+            q, thrust = self.attitude
+            mask = 1 | 2 | 4 | (64 if thrust is None else 0)
+            msgs.append(mav.set_attitude_target_encode(wire.msec(t), 1, 1, mask, list(q),
+                                                       0.0, 0.0, 0.0,
+                                                       0.0 if thrust is None else thrust))
+        msgs.append(mav.param_request_read_encode(1, 1, b"", 0))
+        self.link.send_many(msgs)
+        self.sync(1 + (len(self.scenario.companion.params) if k == 0 else 0))
+
+    def _fire(self, ev, t: float) -> list:
+        mav = self.link.mav
+
+        def command(cmd: int, *p: float):
+            p = list(p) + [0.0] * (7 - len(p))
+            return [mav.command_long_encode(1, 1, cmd, 0, *p)]
+
+        a = ev.action
+        if a == "arm":
+            return command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        if a == "disarm":
+            return command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
+        if a == "kill":
+            return command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM)
+        if a == "takeoff":
+            self.stick["z"] = 0.5  # the stick centred: hold once TAKEOFF hands over
+            return command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
+                           ev.altitude)
+        if a == "land":
+            return command(M.MAV_CMD_NAV_LAND)
+        if a == "mode":
+            from companion.modes import Mode
+            return command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                           int(Mode[ev.mode]))
+        if a == "pilot":
+            for axis, value in ev.stick:
+                self.stick[axis] = value
+                self.ramps.pop(axis, None)
+        elif a == "ramp":
+            for axis, value in ev.stick:
+                self.ramps[axis] = (t, self.stick[axis], t + ev.duration, value)
+        elif a == "attitude":
+            from mavhil.geometry import euler_to_quat
+            r, p, y = (math.radians(x) for x in ev.attitude_deg)
+            self.attitude = (tuple(euler_to_quat(r, p, y)), ev.thrust)
+        elif a == "release":
+            self.attitude = None
+        elif a == "gcs":
+            self.alive = ev.alive
+        return []
+
+    def record(self, msgs, t: float) -> int:
+        """Keep what the log wants; returns the number of PARAM_VALUE among them."""
+        n = 0
+        log = self.log
+        for m in msgs:
+            kind = m.get_type()
+            if kind == "PARAM_VALUE":
+                n += 1
+            elif kind == "ATTITUDE_TARGET":
+                log.targets.append((m.time_boot_ms * 1e-3, tuple(m.q), m.thrust))
+            elif kind == "STATUSTEXT":
+                log.texts.append((t, m.severity, m.text))
+            elif kind == "COMMAND_ACK":
+                log.acks.append((t, m.command, m.result))
+            elif kind == "HEARTBEAT" and m.custom_mode != self._mode:
+                self._mode = m.custom_mode
+                log.modes.append((t, m.custom_mode))
+        return n
+
+
+# ---------------------------------------------------------------- running
+
+
+class _Progress:
+    """A one-line progress bar on stderr, shown once a flight has taken ``after_s`` of wall."""
+
+    def __init__(self, name: str, duration: float, enabled: bool, after_s: float = 2.0):
+        self.name, self.duration, self.enabled, self.after_s = name, duration, enabled, after_s
+        self.start = time.monotonic()
+        self.shown = False
+
+    def update(self, t: float) -> None:
+        wall = time.monotonic() - self.start
+        if not self.enabled or wall < self.after_s:
+            return
+        self.shown = True
+        n = 30
+        done = int(n * min(1.0, t / self.duration))
+        sys.stderr.write(f"\rfly {self.name} [{'#' * done}{'.' * (n - done)}] "
+                         f"{t:6.1f}/{self.duration:.1f} s  {t / wall:5.1f}× real time")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def run_scenario(scenario: Scenario, *, in_process: bool = False, tlog_dir: str | None = None,
+                 progress: bool = False, gcs_period_frames: int = 2,
+                 clock: str = "lockstep") -> FlightResult:
+    """Fly the scenario once; every socket and thread it opens is closed before it returns.
+
+    ``clock="realtime"`` (UDP only; for measuring the stack's own latency in real time, e.g.
+    bench/closed_loop.py) paces the plant by the wall clock instead: not deterministic."""
+    if clock not in ("lockstep", "realtime"):
+        raise ValueError(f"clock must be lockstep or realtime, got {clock!r}")
+    if clock == "realtime" and in_process:
+        raise ValueError("an in-process flight runs in lockstep only")
+    closers: list = []
+    try:
+        return _run(scenario, in_process, tlog_dir, progress, gcs_period_frames, closers, clock)
+    finally:
+        for c in reversed(closers):
+            try:
+                c()
+            except Exception:  # closing must not hide the flight's own error
+                pass
+
+
+def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
+         closers: list, clock_kind: str = "lockstep") -> FlightResult:
+    from companion.flight import FlightConfig, FlightStack
+    from companion.modes import Mode, Supervisor
+    from companion.node import CompanionNode
+
+    def tlog(role: str) -> str | None:
+        if not tlog_dir:
+            return None
+        Path(tlog_dir).mkdir(parents=True, exist_ok=True)
+        return os.path.join(tlog_dir, f"{sc.name}.{role}.tlog")
+
+    if in_process:
+        plant_link = _memory_link("plant", 1, 1, tlog("plant"))
+        node_vehicle = _memory_link("companion-vehicle", 1, 191, tlog("companion-vehicle"))
+        node_gcs = _memory_link("companion-gcs", 1, 1, tlog("companion-gcs"))
+        gcs_link = _memory_link("gcs", 255, 190, tlog("gcs"))
+        links = [plant_link, node_vehicle, node_gcs, gcs_link]
+        closers.extend(link.close for link in links)
+        _pair(plant_link, node_vehicle)
+        _pair(node_gcs, gcs_link)
+    else:
+        def keep(link):
+            closers.append(link.close)
+            return link
+        node_vehicle = keep(open_link("udpin:127.0.0.1:0", source_system=1, source_component=191,
+                                      tlog=tlog("companion-vehicle"), timesync_period_s=None))
+        node_gcs = keep(open_link("udpin:127.0.0.1:0", source_system=1, source_component=1,
+                                  tlog=tlog("companion-gcs"), timesync_period_s=None))
+        plant_link = keep(open_link(f"udpout:127.0.0.1:{node_vehicle.local_address[1]}",
+                                    source_system=1, source_component=1, tlog=tlog("plant"),
+                                    timesync_period_s=None, stats=False))
+        gcs_link = keep(open_link(f"udpout:127.0.0.1:{node_gcs.local_address[1]}",
+                                  source_system=255, source_component=190, tlog=tlog("gcs"),
+                                  timesync_period_s=None, stats=False))
+
+    rig = build_plant(sc, plant_link.codec)
+    ep, plant = rig.endpoint, rig.plant
+    c = sc.companion
+    stack = FlightStack(rig.nominal, FlightConfig(
+        controller=c.controller, estimator=c.estimator, delay_compensation=c.delay_compensation,
+        motor_gain_estimation=c.motor_gain_estimation), mag_w=rig.sensor_config.mag.earth_field())
+    supervisor = Supervisor()
+    if sc.initial.mode is not None:
+        supervisor.mode = Mode[sc.initial.mode]
+    clock = [0.0]  # the companion's wall clock: plant time, set by the GCS each frame
+    node = CompanionNode(node_vehicle, node_gcs, stack, supervisor, output=c.output,
+                         wall=lambda: clock[0])
+    known = set(node.params.names())
+    for name, _ in c.params:
+        if name not in known:
+            raise ConfigError(sc.source_file, f"companion.params.{name}",
+                              f"unknown parameter (known: {', '.join(sorted(known))})")
+
+    log = FlightLog()
+    lock = threading.Lock()
+    errors: list[BaseException] = []
+
+    if in_process:
+        plant_link.transport.pump = node.service
+
+        def sync(n: int) -> None:
+            node.service()
+            gcs.record(gcs_link.recv(), clock[0])
+    else:
+        def sync(n: int) -> None:
+            deadline = time.monotonic() + 5.0
+            got = 0
+            while got < n:
+                if errors:
+                    raise FlightError(f"companion thread failed: {errors[0]!r}") from errors[0]
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    raise FlightError("the companion did not answer the ground station in 5 s")
+                got += gcs.record(gcs_link.recv(timeout=min(remaining, 0.5)), clock[0])
+
+    gcs = ScriptedGcs(sc, gcs_link, sync, log, period)
+    server = _flight_server_class()(ep, plant_link, clock=clock_kind,
+                                    lockstep_timeout_s=0.0 if in_process else 1.0,
+                                    duration_s=sc.duration_s)
+    bar = _Progress(sc.name, sc.duration_s, progress)
+    frame_index = [0]
+    latencies = ep.stats.latencies
+
+    def on_frame() -> None:
+        tr = plant.truth()
+        log.t.append(tr.t)
+        log.p_w.append(tr.p_w)
+        log.v_w.append(tr.v_w)
+        log.q_wb.append(tr.q_wb)
+        log.omega_b.append(tr.omega_b)
+        log.motors.append(tuple(plant.command.motors))
+        log.latency.append(latencies[-1] if latencies else math.nan)
+        log.on_ground.append(tr.on_ground)
+        k = frame_index[0]
+        frame_index[0] = k + 1
+        with lock:
+            clock[0] = tr.t
+        gcs.turn(tr.t, k)
+        if k % 50 == 0:
+            bar.update(tr.t)
+
+    server.on_frame = on_frame
+
+    thread = None
+    if not in_process:
+        stop = threading.Event()
+        wake_r, wake_w = socket.socketpair()
+        closers.append(wake_r.close)
+        closers.append(wake_w.close)
+
+        def companion() -> None:
+            fds = [node_vehicle.fileno(), node_gcs.fileno(), wake_r.fileno()]
+            try:
+                while not stop.is_set():
+                    select.select(fds, [], [], 1.0)
+                    if stop.is_set():
+                        return
+                    with lock:
+                        node.service()
+            except BaseException as exc:  # reported by the plant side
+                errors.append(exc)
+
+        thread = threading.Thread(target=companion, name="mavhil-fly-companion", daemon=True)
+
+        def stop_thread() -> None:
+            stop.set()
+            wake_w.send(b"x")
+            thread.join(5.0)
+        thread.start()
+        closers.append(stop_thread)
+
+    started = time.monotonic()
+    try:
+        server.run()
+    finally:
+        bar.close()
+    wall = time.monotonic() - started
+    if errors:
+        raise FlightError(f"companion thread failed: {errors[0]!r}") from errors[0]
+    up, down = rig.radio.up.stats, rig.radio.down.stats
+    return FlightResult(
+        scenario=sc, transport="in-process" if in_process else "udp", log=log, wall_s=wall,
+        frames=server.stats.frames, latencies=list(latencies),
+        compute_us=list(node.stats.compute_us), up_lost=up.lost + up.dropped_overflow,
+        down_lost=down.lost + down.dropped_overflow,
+        lockstep_timeouts=server.stats.lockstep_timeouts,
+        commands_refused=ep.stats.commands_refused, commands_stale=ep.stats.commands_stale,
+        motor_cuts=ep.stats.timeouts, plant_events=list(plant.events),
+        setpoints=node.stats.setpoints)

@@ -1,0 +1,284 @@
+"""Scoring a scripted flight from the plant's truth, against the scenario's criteria.
+
+The flight is cut into segments at the timeline's events (``start`` until the first, then one
+per event, named by it). Signals, sampled once per radio frame from ``plant.truth()``:
+
+- ``tilt``: the angle (deg) between the body's thrust axis ``R(q) e_z`` and the target's
+  ``R(q_d) e_z``. The target is level, or the pilot's tilt (``θ = min(arcsin(K_s α),
+  θ_max)``, ``α = |(x, y)| α_max`` toward ``γ = atan2(y, x)``: companion/control/pilot.py,
+  default gains, pilot facing north), or the attitude the ground station streams. Yaw is not
+  part of it (it is the pilot's heading hold). Metrics: ``settling_time_s`` (from the segment's
+  start until the error stays within ``scoring.tilt_band_deg``; NaN if it never does),
+  ``rms_deg``, ``max_deg``, ``steady_state_deg`` (mean over the segment's last 0.5 s), and
+  ``max_tilt_deg`` (of the body from level). When the target tilt steps by more than 1° at the
+  segment's start, also ``rise_time_s`` (10 → 90 %) and ``overshoot_pct`` of the tilt projected
+  on the target's bearing.
+- ``altitude`` (m, up) against the altitude target (the take-off altitude; the start height
+  of an airborne start; 0 after ``land``): ``rise_time_s`` (10 → 90 % of the step from the
+  segment's start), ``settling_time_s`` (within ``max(altitude_band · |step|,
+  altitude_band_min_m)``), ``overshoot_pct``, ``steady_state_error_m`` (target − mean of the
+  last 0.5 s), ``rms_error_m``, ``max_error_m``.
+
+Flight metrics: ``crashed`` (a plant 'crash' event), ``max_tilt_deg`` (airborne),
+``latency_ms_p50/p99/max`` (every applied setpoint, sample → applied), ``frames_lost`` (radio
+losses both ways, queue overflows, lockstep timeouts), ``compute_us_p50/p99`` (the companion's
+per-frame work), ``commands_refused``, ``motor_cuts``, ``final_altitude_m``,
+``realtime_factor``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mavhil.flights.run import FlightResult
+from mavhil.flights.scenario import Scenario
+
+__all__ = ["score", "summary_table", "to_jsonable", "segments"]
+
+K_S, ALPHA_MAX, TILT_MAX = 1.0, 0.7, 0.6  # companion/control/pilot.py PilotGains defaults
+TAIL_S = 0.5
+
+
+def _thrust_axis(q) -> np.ndarray:
+    """World direction of body z: the third column of R(q) (n × 3 for n quaternions)."""
+    q = np.asarray(q, dtype=float).reshape(-1, 4)
+    w, x, y, z = q.T
+    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)
+
+
+def _pilot_axis(x: float, y: float) -> np.ndarray:
+    rho = min(1.0, math.hypot(x, y))
+    if rho == 0.0:
+        return np.array([0.0, 0.0, 1.0])
+    th = min(math.asin(min(1.0, K_S * rho * ALPHA_MAX)), TILT_MAX)
+    g = math.atan2(y, x)
+    # body z tilted by θ so the thrust (−z) leans toward bearing γ
+    return np.array([-math.sin(th) * math.cos(g), -math.sin(th) * math.sin(g), math.cos(th)])
+
+
+def segments(result: FlightResult) -> list[tuple[str, float, float]]:
+    """(name, t0, t1) of every segment: ``start``, then one from each fired event."""
+    t_end = result.log.t[-1] + (result.log.t[1] - result.log.t[0] if len(result.log.t) > 1 else 0)
+    marks = [("start", 0.0)] + [(name, t) for t, name, _ in result.log.fired]
+    out = []
+    for i, (name, t0) in enumerate(marks):
+        t1 = marks[i + 1][1] if i + 1 < len(marks) else t_end
+        out.append((name, t0, t1))
+    return out
+
+
+def _altitude_targets(result: FlightResult, t: np.ndarray) -> np.ndarray:
+    sc = result.scenario
+    target = np.full(len(t), np.nan)
+    current = -sc.initial.position[2] if sc.initial.mode is not None else math.nan
+    events = {e.name: e for e in sc.timeline}
+    changes = [(0.0, current)]
+    for tf, name, action in result.log.fired:
+        ev = events[name]
+        if action == "takeoff":
+            changes.append((tf, ev.altitude))
+        elif action == "land":
+            changes.append((tf, 0.0))
+        elif action in ("kill", "disarm"):
+            changes.append((tf, math.nan))
+    for tf, value in changes:
+        target[t >= tf - 1e-9] = value
+    return target
+
+
+def _settling(t: np.ndarray, err: np.ndarray, band: float, t0: float) -> float:
+    out = np.abs(err) > band
+    if not out.any():
+        return 0.0
+    if out[-1]:
+        return math.nan
+    last = np.nonzero(out)[0][-1]
+    return float(t[last + 1] - t0)
+
+
+def _rise(t: np.ndarray, y: np.ndarray, y0: float, r: float) -> float:
+    d = r - y0
+    s = (y - y0) / d
+    lo, hi = np.nonzero(s >= 0.1)[0], np.nonzero(s >= 0.9)[0]
+    if len(lo) == 0 or len(hi) == 0:
+        return math.nan
+    return float(t[hi[0]] - t[lo[0]])
+
+
+def _tail(t: np.ndarray, t1: float) -> np.ndarray:
+    m = t >= t1 - TAIL_S - 1e-9
+    return m if m.any() else np.ones(len(t), bool)
+
+
+def _pct(xs, q: float) -> float:
+    if not xs:
+        return math.nan
+    s = sorted(xs)
+    return float(s[min(len(s) - 1, int(q * len(s)))])
+
+
+def score(result: FlightResult) -> dict:
+    """The metrics of the flight and its verdict (see the module docstring)."""
+    sc: Scenario = result.scenario
+    log = result.log
+    t = np.asarray(log.t)
+    q = np.asarray(log.q_wb)
+    alt = -np.asarray(log.p_w)[:, 2]
+    axis = _thrust_axis(q)
+    tilt = np.degrees(np.arccos(np.clip(axis[:, 2], -1.0, 1.0)))
+    # the target thrust axis per frame
+    target_axis = np.empty_like(axis)
+    for k, (stick, att) in enumerate(zip(log.stick, log.attitude_cmd)):
+        target_axis[k] = _thrust_axis(att)[0] if att is not None else _pilot_axis(stick[0],
+                                                                                stick[1])
+    tilt_err = np.degrees(np.arccos(np.clip(np.sum(axis * target_axis, axis=1), -1.0, 1.0)))
+    alt_target = _altitude_targets(result, t)
+    scoring = sc.scoring
+
+    segs = {}
+    for name, t0, t1 in segments(result):
+        m = (t >= t0 - 1e-9) & (t < t1 - 1e-9)
+        seg: dict = {"t0_s": t0, "t1_s": t1}
+        if m.sum() >= 2:
+            ts, tail = t[m], _tail(t[m], t1)
+            e = tilt_err[m]
+            tl = {"settling_time_s": _settling(ts, e, scoring.tilt_band_deg, t0),
+                  "rms_deg": float(np.sqrt(np.mean(e * e))), "max_deg": float(e.max()),
+                  "steady_state_deg": float(e[tail].mean()),
+                  "max_tilt_deg": float(tilt[m].max())}
+            k0 = int(np.nonzero(m)[0][0])
+            before = target_axis[k0 - 1] if k0 > 0 else np.array([0.0, 0.0, 1.0])
+            after = target_axis[np.nonzero(m)[0][-1]]
+            step = math.degrees(math.acos(max(-1.0, min(1.0, float(before @ after)))))
+            if step > 1.0:
+                horiz = -after[:2]
+                hn = np.linalg.norm(horiz)
+                th_d = math.degrees(math.asin(min(1.0, hn)))
+                if hn > 1e-9:
+                    proj = np.degrees(np.arcsin(np.clip((-axis[m][:, :2] @ (horiz / hn)),
+                                                        -1.0, 1.0)))
+                    y0 = float(np.degrees(np.arcsin(np.clip(-axis[k0][:2] @ (horiz / hn), -1, 1))))
+                    tl["rise_time_s"] = _rise(ts, proj, y0, th_d)
+                    tl["overshoot_pct"] = max(0.0, float((proj.max() - th_d) / abs(th_d - y0)
+                                                         * 100.0)) if th_d != y0 else 0.0
+                    tl["target_deg"] = th_d
+            seg["tilt"] = tl
+            r = alt_target[m]
+            if np.isfinite(r[-1]):
+                rr = float(r[-1])
+                y = alt[m]
+                y0 = float(y[0])
+                err = rr - y
+                dstep = rr - y0
+                band = max(scoring.altitude_band * abs(dstep), scoring.altitude_band_min_m)
+                a = {"target_m": rr, "start_m": y0,
+                     "settling_time_s": _settling(ts, err, band, t0),
+                     "steady_state_error_m": float(err[tail].mean()),
+                     "rms_error_m": float(np.sqrt(np.mean(err * err))),
+                     "max_error_m": float(np.abs(err).max())}
+                if abs(dstep) > band:
+                    a["rise_time_s"] = _rise(ts, y, y0, rr)
+                    a["overshoot_pct"] = max(0.0, float(np.max((y - rr) * np.sign(dstep))
+                                                        / abs(dstep) * 100.0))
+                seg["altitude"] = a
+        segs[name] = seg
+
+    airborne = ~np.asarray(log.on_ground, bool)
+    lat_ms = [x * 1e3 for x in result.latencies]
+    flight = {
+        "crashed": any(kind == "crash" for _, kind, _ in result.plant_events),
+        "max_tilt_deg": float(tilt[airborne].max()) if airborne.any() else 0.0,
+        "latency_ms_p50": _pct(lat_ms, 0.5), "latency_ms_p99": _pct(lat_ms, 0.99),
+        "latency_ms_max": max(lat_ms) if lat_ms else math.nan,
+        "frames_lost": result.up_lost + result.down_lost + result.lockstep_timeouts,
+        "up_lost": result.up_lost, "down_lost": result.down_lost,
+        "lockstep_timeouts": result.lockstep_timeouts,
+        "compute_us_p50": _pct(result.compute_us, 0.5),
+        "compute_us_p99": _pct(result.compute_us, 0.99),
+        "commands_refused": result.commands_refused, "motor_cuts": result.motor_cuts,
+        "final_altitude_m": float(alt[-1]), "duration_s": sc.duration_s,
+        "wall_s": result.wall_s, "realtime_factor": result.realtime_factor,
+        "frames": result.frames,
+    }
+    checks = []
+    for c in sc.criteria:
+        value = _lookup(c.metric, flight, segs)
+        checks.append({"metric": c.metric, "value": value, "limit": c.describe(),
+                       "passed": c.check(value)})
+    return {"scenario": sc.name, "transport": result.transport,
+            "passed": all(ch["passed"] for ch in checks), "criteria": checks,
+            "flight": flight, "segments": segs,
+            "plant_events": [{"t": te, "kind": k, "text": x} for te, k, x in result.plant_events],
+            "texts": [{"t": te, "text": x} for te, _, x in result.log.texts]}
+
+
+def _lookup(metric: str, flight: dict, segs: dict):
+    parts = metric.split(".")
+    if parts[0] == "flight":
+        return flight.get(parts[1])
+    return segs.get(parts[0], {}).get(parts[1], {}).get(parts[2])
+
+
+def to_jsonable(obj):
+    """NaN and infinities → None (JSON has none), tuples → lists, numpy scalars → Python."""
+    if isinstance(obj, dict):
+        return {k: to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
+    return str(v)
+
+
+def summary_table(report: dict) -> str:
+    """The report as text: segments, flight figures, criteria and the verdict."""
+    lines = [f"scenario {report['scenario']} ({report['transport']})", ""]
+    cols = [("tilt", "settling_time_s", "tilt settle s"), ("tilt", "rise_time_s", "tilt rise s"),
+            ("tilt", "overshoot_pct", "tilt OS %"), ("tilt", "rms_deg", "tilt rms°"),
+            ("tilt", "max_tilt_deg", "max tilt°"),
+            ("altitude", "settling_time_s", "alt settle s"),
+            ("altitude", "rise_time_s", "alt rise s"), ("altitude", "overshoot_pct", "alt OS %"),
+            ("altitude", "steady_state_error_m", "alt ss m"),
+            ("altitude", "rms_error_m", "alt rms m")]
+    head = f"{'segment':<16}{'from s':>7}{'to s':>7}" + "".join(f"{c[2]:>13}" for c in cols)
+    lines.append(head)
+    lines.append("-" * len(head))
+    for name, seg in report["segments"].items():
+        row = f"{name[:15]:<16}{seg['t0_s']:>7.2f}{seg['t1_s']:>7.2f}"
+        for sig, met, _ in cols:
+            row += f"{_fmt(seg.get(sig, {}).get(met)):>13}"
+        lines.append(row)
+    f = report["flight"]
+    lines += ["", f"crashed {_fmt(f['crashed'])}; max tilt {_fmt(f['max_tilt_deg'])}°; "
+              f"final altitude {_fmt(f['final_altitude_m'])} m",
+              f"loop latency median {_fmt(f['latency_ms_p50'])} ms, p99 "
+              f"{_fmt(f['latency_ms_p99'])} ms, max {_fmt(f['latency_ms_max'])} ms; frames lost "
+              f"{f['frames_lost']} (up {f['up_lost']}, down {f['down_lost']}, lockstep "
+              f"{f['lockstep_timeouts']})",
+              f"companion compute median {_fmt(f['compute_us_p50'])} µs, p99 "
+              f"{_fmt(f['compute_us_p99'])} µs; setpoints refused {f['commands_refused']}, "
+              f"motor cuts {f['motor_cuts']}",
+              f"{f['duration_s']:g} s of plant time in {f['wall_s']:.2f} s "
+              f"({_fmt(f['realtime_factor'])}× real time)"]
+    for ev in report["plant_events"]:
+        lines.append(f"plant {ev['kind']} at {ev['t']:.2f} s: {ev['text']}")
+    lines.append("")
+    for c in report["criteria"]:
+        mark = "PASS" if c["passed"] else "FAIL"
+        lines.append(f"  {mark}  {c['metric']} = {_fmt(c['value'])}  (want {c['limit']})")
+    lines.append(f"{'PASSED' if report['passed'] else 'FAILED'}: {report['scenario']}")
+    return "\n".join(lines)

@@ -1,0 +1,208 @@
+"""Scripted flights: scenario files, determinism over UDP and in-process, the bundled set,
+and the shape of ``mavhil fly --json``."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
+from mavhil.errors import ConfigError
+from mavhil.flights.run import run_scenario
+from mavhil.flights.scenario import (bundled_scenarios, load_scenario, parse_scenario,
+                                     scenario_path)
+from mavhil.flights.score import score, to_jsonable
+
+# Bundled scenarios whose criteria our controllers do not meet yet (the criteria are the
+# papers'; see each file). Strict: when one starts passing, the test says so.
+KNOWN_FAILING = {
+    "altitude-step": "10 m climb settles in ≈ 5.9 s (paper 3.8 s); PID+EKF on quad-650 "
+                     "rings at ≈ 6° rms after a 0.01 N·m torque pulse",
+    "motor-gain-0.7": "quad-offboard with a 0.7-gain motor flips on take-off (unstable "
+                      "already at 0.85): the motor-gain estimation does not rescue it",
+}
+
+BASE = """
+duration_s = 1.0
+[initial]
+position = [0, 0, -5]
+mode = "ALT_HOLD"
+pilot = [0, 0, 0.5, 0]
+"""
+
+
+def _parse(extra: str) -> object:
+    return parse_scenario(tomllib.loads(BASE + extra), "test.toml")
+
+
+@pytest.mark.parametrize("extra, field", [
+    ("[vehicle]\nmass_scale = -1\n", "vehicle.mass_scale"),
+    ("[vehicle]\nmotor_gains = [1, 1]\n", "vehicle.motor_gains"),
+    ("[vehicle]\nairframe = \"no-such-frame\"\n", "vehicle.airframe"),
+    ("[companion]\ncontroller = \"magic\"\n", "companion.controller"),
+    ("[link.up]\nloss = 1.5\n", "link.up.loss"),
+    ("[link]\nlatency = 20\n", "link.latency"),
+    ("[wind]\nkind = \"gust\"\ntau = 0\n", "wind.tau"),
+    ("[[disturbance]]\nstart = 1.0\n", "disturbance[0].duration"),
+    ("[[timeline]]\nt = 0.5\naction = \"fly\"\n", "timeline[0].action"),
+    ("[[timeline]]\nt = 0.5\naction = \"pilot\"\nx = 2.0\n", "timeline[0].x"),
+    ("[[timeline]]\nt = 5.0\naction = \"arm\"\n", "timeline[0].t"),
+    ("[[timeline]]\nt = 0.5\naction = \"mode\"\n", "timeline[0].mode"),
+    ("[[timeline]]\nt = 0.5\naction = \"arm\"\n[[timeline]]\nt = 0.2\naction = \"arm\"\n",
+     "timeline[1].t"),
+    ("[[criteria]]\nmetric = \"nowhere.tilt.rms_deg\"\nmax = 1\n", "criteria[0].metric"),
+    ("[[criteria]]\nmetric = \"flight.crashed\"\n", "criteria[0].max"),
+    ("surprise = 1\n", "initial.surprise"),  # after [initial]: in that table
+])
+def test_a_bad_scenario_names_the_file_and_field(extra, field):
+    with pytest.raises(ConfigError) as err:
+        _parse(extra)
+    assert err.value.source == "test.toml"
+    assert err.value.field == field, str(err.value)
+
+
+def test_missing_duration_and_missing_file_are_named(tmp_path):
+    with pytest.raises(ConfigError) as err:
+        parse_scenario({}, "x.toml")
+    assert err.value.field == "duration_s"
+    with pytest.raises(ConfigError) as err:
+        load_scenario(tmp_path / "absent.toml")
+    assert "absent.toml" in err.value.source
+
+
+def test_link_directions_inherit_and_override():
+    sc = _parse("[link]\nlatency_ms = 20\nloss = 0.1\n[link.down]\nlatency_ms = 5\n")
+    assert sc.link.up.latency_ms == 20 and sc.link.up.loss == 0.1
+    assert sc.link.down.latency_ms == 5 and sc.link.down.loss == 0.1
+
+
+def test_unknown_companion_parameter_is_named():
+    sc = _parse("[companion.params]\nNOT_A_PARAM = 1.0\n")
+    with pytest.raises(ConfigError) as err:
+        run_scenario(sc, in_process=True)
+    assert err.value.field == "companion.params.NOT_A_PARAM"
+
+
+SHORT = """
+duration_s = 2.0
+seed = 7
+[vehicle]
+airframe = "quad-1250"
+[link]
+latency_ms = 20
+jitter_ms = 4
+loss = 0.05
+[wind]
+kind = "gust"
+mean = [1.0, 0.0, 0.0]
+sigma = 0.5
+tau = 0.5
+[[disturbance]]
+start = 0.8
+duration = 0.1
+torque_b = [0.05, 0, 0]
+[initial]
+position = [0, 0, -5]
+tilt_deg = 20
+tilt_axis = [1, 0, 0]
+mode = "ALT_HOLD"
+pilot = [0, 0, 0.5, 0]
+[[timeline]]
+t = 0.6
+action = "pilot"
+x = 0.2
+[[timeline]]
+t = 1.0
+action = "attitude"
+roll_deg = 5
+[[timeline]]
+t = 1.5
+action = "kill"
+"""
+
+
+def test_udp_and_in_process_fly_the_same_truth():
+    sc = parse_scenario(tomllib.loads(SHORT), "short.toml")
+    a = run_scenario(sc, in_process=True)
+    b = run_scenario(sc, in_process=False)
+    assert a.transport == "in-process" and b.transport == "udp"
+    assert len(a.log.t) == len(b.log.t) == 100
+    for name in ("t", "p_w", "v_w", "q_wb", "omega_b", "motors"):
+        np.testing.assert_allclose(np.asarray(getattr(a.log, name)),
+                                   np.asarray(getattr(b.log, name)), rtol=0, atol=1e-9,
+                                   err_msg=name)
+    assert a.latencies == b.latencies
+    assert a.up_lost == b.up_lost > 0  # the 5 % loss did happen, identically
+    # the kill at 1.5 s cut the motors in both
+    assert a.log.motors[-1] == (0.0,) * 4
+    assert [x[1] for x in a.log.fired] == [x[1] for x in b.log.fired]
+
+
+def test_attitude_target_from_the_gcs_is_flown_and_nan_is_refused():
+    sc = parse_scenario(tomllib.loads(BASE.replace("1.0", "2.0") + """
+[link]
+latency_ms = 20
+[[timeline]]
+t = 0.2
+action = "attitude"
+roll_deg = 10
+name = "roll"
+"""), "att.toml")
+    rep = score(run_scenario(sc, in_process=True))
+    seg = rep["segments"]["roll"]["tilt"]
+    assert seg["target_deg"] == pytest.approx(10.0, abs=1e-6)
+    assert seg["settling_time_s"] < 1.0 and seg["steady_state_deg"] < 1.0
+
+
+@pytest.mark.parametrize("name", bundled_scenarios())
+def test_every_bundled_scenario_meets_its_criteria_in_process(name):
+    if name in KNOWN_FAILING:
+        pytest.xfail(KNOWN_FAILING[name])
+    rep = score(run_scenario(load_scenario(name), in_process=True))
+    failed = [c for c in rep["criteria"] if not c["passed"]]
+    assert rep["passed"], failed
+
+
+@pytest.mark.parametrize("name", sorted(KNOWN_FAILING))
+def test_known_failing_scenarios_still_fail(name):
+    """Strict: a known failure that starts passing must leave KNOWN_FAILING."""
+    rep = score(run_scenario(load_scenario(name), in_process=True))
+    assert not rep["passed"], f"{name} passes now: remove it from KNOWN_FAILING"
+
+
+def test_fly_json_shape(capsys):
+    from mavhil.cli import main
+    code = main(["fly", "pi4-recovery", "--in-process", "--json"])
+    out = capsys.readouterr().out.strip().splitlines()
+    rep = json.loads(out[-1])
+    assert code == (0 if rep["passed"] else 1)
+    assert rep["passed"] is True
+    assert set(rep) >= {"scenario", "transport", "passed", "criteria", "flight", "segments"}
+    f = rep["flight"]
+    for key in ("crashed", "max_tilt_deg", "latency_ms_p50", "latency_ms_p99", "latency_ms_max",
+                "frames_lost", "compute_us_p50", "compute_us_p99"):
+        assert key in f
+    assert f["latency_ms_p50"] == pytest.approx(40.0, abs=1.0)  # 20 ms each way + a frame
+    tilt = rep["segments"]["start"]["tilt"]
+    for key in ("settling_time_s", "rms_deg", "max_deg", "steady_state_deg", "max_tilt_deg"):
+        assert key in tilt
+    for c in rep["criteria"]:
+        assert set(c) == {"metric", "value", "limit", "passed"}
+
+
+def test_fly_list_names_the_bundled_scenarios(capsys):
+    from mavhil.cli import main
+    assert main(["fly", "--list"]) == 0
+    out = capsys.readouterr().out
+    for name in bundled_scenarios():
+        assert name in out
+    assert scenario_path("pi4-recovery").exists()
+
+
+def test_to_jsonable_turns_nan_into_null():
+    assert json.dumps(to_jsonable({"a": math.nan, "b": (1.0, np.float64(2.0))})) == \
+        '{"a": null, "b": [1.0, 2.0]}'

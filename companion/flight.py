@@ -90,19 +90,30 @@ def _tilt_pd_for(airframe: Airframe, wn: float = 5.0, zeta: float = 0.8,
 
 def make_attitude_law(name: str, airframe: Airframe):
     inertia = airframe.inertia
+    # Gains found offline by a grid search (scipy.optimize.brute, `python bench/control.py
+    # --tune LAW`) on the π/4 recovery of quad-1250 with the plant, noise on, the 50 Hz link
+    # and 40 ms delay (compensated, plus the AHRS's 20 ms): cost = the worst time to stay
+    # within 2° over 3 seeds × 4 tilt axes, plus the 20° roll step's overshoot above 5 %.
+    # Per-inertia forms, so other airframes get the same bandwidths.
     if name == "pid":
-        return PidController(PidGains.for_inertia(inertia))
+        # grid ωn 3.5–7 rad/s × ζ 0.5–1.1: best ωn = 5, ζ = 0.8 (worst 0.78 s)
+        return PidController(PidGains.for_inertia(inertia, wn=5.0, zeta=0.8))
     if name == "quaternion":
-        return TiltPdController(_tilt_pd_for(airframe))
+        # grid ωn 3.5–7 × ζ 0.5–1.1: best ωn = 5, ζ = 0.8 (worst 0.74 s)
+        return TiltPdController(_tilt_pd_for(airframe, wn=5.0, zeta=0.8))
     if name == "nonlinear":
-        return NonlinearController(NonlinearGains.for_inertia(inertia))
+        # grid k_p 4–10 1/s × rate-loop bandwidth 10–26 rad/s: best k_p = 7, K = 20 I (0.90 s)
+        return NonlinearController(NonlinearGains.for_inertia(inertia, rate_bw=20.0,
+                                                              k_p=(7.0, 7.0, 6.0)))
     if name == "backstepping":
-        # the class defaults (c1..c4 = 6, c5, c6 = 5), not the study's c = 10: with the 50 Hz
-        # link's 40 ms loop delay c = 10 limit-cycles (±20° after a π/4 tilt); c = 6 recovers
-        # in ≈ 1 s (tests/companion/test_flight_loop.py)
-        return BacksteppingController(BacksteppingGains(inertia=inertia, mass=airframe.mass))
+        # grid c1 = c3 4–10 × c2 = c4 4–14 1/s: best c1 = 6, c2 = 12 (0.92 s); not the study's
+        # c = 10, which limit-cycles with the 40 ms loop delay (±20° after a π/4 tilt)
+        return BacksteppingController(BacksteppingGains(inertia=inertia, mass=airframe.mass,
+                                                        c_att=(6.0, 12.0, 6.0, 12.0, 5.0, 5.0)))
     if name == "lqr":
-        return LqrController(LqrGains(inertia=inertia))
+        # grid q_angle 0.25–2 × q_rate 0.0025–0.03 (r = 3): best q_angle = 1, q_rate = 0.0075
+        # (0.66 s)
+        return LqrController(LqrGains(inertia=inertia, q_rate=(0.0075, 0.0075, 0.1)))
     raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 
@@ -137,10 +148,16 @@ class FlightStack:
         self.delay = DelayCompensator(af.inertia, af.motor.tau, substep=0.005)
         self.law = make_attitude_law(c.controller, af)
         t_max = af.max_thrust()
-        self.alt_ctl = AltitudeController(AltitudeGains.for_airframe(af))
+        # ωn = 5 rad/s, ζ = 0.8: a grid over ωn 3–6 × ζ 0.8–1.6 × K_i 2/8 × i_range 0.1/0.4 on
+        # the 1 m step at 1.5 m (bench/control.py), 2 seeds: settles in 1.28 s, 1.5 % overshoot
+        self.alt_ctl = AltitudeController(AltitudeGains.for_airframe(af, wn=5.0, zeta=0.8))
         self.pilot = PilotTilt(PilotGains(thrust_max=t_max))
         self.position = PositionController(PositionGains(mass=af.mass, thrust_max=t_max))
         self.mixer = Mixer(af)
+        # adaptation rate 1/s (the default). Tried 10/s: a motor weak from the start is then
+        # learned before the vehicle is lost, but hover tilt noise triples and two laws' π/4
+        # recovery doubles (speed errors in manoeuvres corrupt â); see the xfail in
+        # tests/companion/test_flight_loop.py
         self.gains_est = MotorGainEstimator(af, MotorGainConfig.for_airframe(af))
         self.latency = 0.0  # s, the loop latency the plant reports (or the link measures)
         self._hold_alt: float | None = None

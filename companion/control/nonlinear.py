@@ -56,10 +56,13 @@ class NonlinearGains:
     gyroscopic: bool = True  # cancel ω × Jω
 
     @staticmethod
-    def for_inertia(inertia: Vec3, **kw) -> "NonlinearGains":
-        """Defaults scaled to an airframe: K = 12 I (rate-loop bandwidth 12 rad/s), yaw 7.5 I."""
-        k = tuple(12.0 * i for i in inertia)
-        return NonlinearGains(inertia=tuple(inertia), k_rate=(k[0], k[1], 7.5 * inertia[2]), **kw)
+    def for_inertia(inertia: Vec3, rate_bw: float = 12.0, yaw_rate_bw: float = 7.5,
+                    **kw) -> "NonlinearGains":
+        """Scaled to an airframe: K = rate_bw · I (rate-loop bandwidth, rad/s), yaw
+        yaw_rate_bw · I_zz; other fields from ``kw``."""
+        k = tuple(rate_bw * i for i in inertia)
+        return NonlinearGains(inertia=tuple(inertia),
+                              k_rate=(k[0], k[1], yaw_rate_bw * inertia[2]), **kw)
 
 
 def tilt_prioritised_target(q, q_d, w: float):

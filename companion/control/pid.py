@@ -22,12 +22,19 @@ Output limits ``out_max`` (N·m) per axis.
 
 Units of the presets (say how they map, since the papers do not give units):
 - :meth:`PidGains.published_1250` — the 1.25 kg quad's "initial values" (roll Kp 4.0 Ki 0.1
-  Kd 0.05; pitch 4.2/0.15/0.06; yaw 3.5/0.08/0.03). The paper states ``u`` *is* the moment
-  M_φ and e is in rad, so they are taken 1:1 as N·m/rad, N·m/(rad·s), N·m·s/rad. Honest
-  caveat: on Ixx = 0.0232 kg·m² that is ωn = 13 rad/s with damping ζ = Kd/(2√(Kp I)) ≈ 0.08;
-  the paper's simulation has no delay or motor lag. With a 50 Hz loop, 20 ms latency and a
-  50 ms motor lag it does not converge (see tests/control/test_pid.py); use it for
-  comparison, not to fly.
+  Kd 0.05; pitch 4.2/0.15/0.06; yaw 3.5/0.08/0.03). The paper states that ``u`` *is* the
+  moment M_φ ("u is the control input (moment)") and e is in rad, so they are taken 1:1 as
+  N·m/rad, N·m/(rad·s), N·m·s/rad. Other readings were checked, none flies better: any
+  common scale s on the output (u a thrust difference, M = d u with the arm d = 0.256 m; u a
+  fraction of the maximum moment; u an angular acceleration, M = I u) leaves the damping
+  ``ζ = K_d ωn / (2 K_p) = 0.00625 ωn`` (roll), so ζ ≥ 0.5 would need ωn ≥ 80 rad/s; reading
+  K_d as a derivative time (K_d = K_p T_d, the lecture's convention) gives ζ ≈ 0.33 at
+  ωn = 13 rad/s. The paper's MATLAB model applies the moments directly (no motor dynamics,
+  no link, a fast fixed step) and reports only that the attitude is "controlled and
+  stabilized"; there (1 kHz, no delay, 1 ms actuator lag) the 1:1 gains do level a 10° tilt
+  in ≈ 1.7 s, lightly damped (ζ ≈ 0.08, ωn ≈ 13 rad/s). With the quad's 50 ms motor lag
+  they diverge even without link delay, so with the 50 Hz, 40 ms loop no honest mapping
+  flies: use them for comparison (tests/companion/test_flight_loop.py checks both).
 - :meth:`PidGains.lecture_pd` — the lecture's ``U2 = K_p(φ_d − φ) − K_p T_d φ̇`` with
   "P = 0.8, D = 0.4; yaw D = 0.5": P is K_p in N·m/rad and D is the derivative *time* T_d (s),
   so K_d = K_p T_d (0.32 and 0.40 N·m·s/rad). On the 1.25 kg quad that is overdamped

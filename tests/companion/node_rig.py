@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import select
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -56,25 +56,33 @@ class Flight:
     out: list = field(default_factory=list)
 
 
-def make_plant(seed: int = 1, initial: InitialState | None = None):
+def make_plant(seed: int = 1, initial: InitialState | None = None, motor_gains=None):
     af = load_airframe(AIRFRAME)
     cfg = SensorConfig()
     suite = SensorSuite(af, cfg, np.random.default_rng(seed))
-    return af, cfg, Plant(af, sensors=suite, initial=initial)
+    return af, cfg, Plant(af, sensors=suite, initial=initial, motor_gains=motor_gains)
 
 
 def fly_stack(controller: str, modes, seconds: float, *, pilot=PilotCommand(),
               initial: InitialState | None = None, seed: int = 1,
-              estimator: str = "complementary", delay_frames: int = 2) -> tuple[FlightStack, Flight]:
+              estimator: str = "complementary", delay_frames: int = 2,
+              config: FlightConfig | None = None, motor_gains=None, law=None,
+              on_frame=None) -> tuple[FlightStack, Flight]:
     """Fly ``FlightStack`` around the plant; ``modes(k)`` (or a Mode) per frame k, ``pilot``
-    a PilotCommand or ``pilot(k)``."""
-    af, cfg, plant = make_plant(seed, initial)
-    stack = FlightStack(af, FlightConfig(controller=controller, estimator=estimator),
-                        mag_w=cfg.mag.earth_field())
+    a PilotCommand or ``pilot(k)``; ``config`` (its controller/estimator replaced by the
+    arguments), ``motor_gains`` the plant's a_i, ``law`` replaces the stack's attitude law,
+    ``on_frame(k, stack, plant)`` runs before frame k."""
+    af, cfg, plant = make_plant(seed, initial, motor_gains)
+    fc = replace(config or FlightConfig(), controller=controller, estimator=estimator)
+    stack = FlightStack(af, fc, mag_w=cfg.mag.earth_field())
+    if law is not None:
+        stack.law = law
     stack.latency = delay_frames * FRAME_DT
     pending: list[ActuatorCommand] = []
     log = Flight()
     for k in range(int(round(seconds / FRAME_DT))):
+        if on_frame is not None:
+            on_frame(k, stack, plant)
         frame = plant.frame(FRAME_DT)
         mode = modes(k) if callable(modes) else modes
         cmd = pilot(k) if callable(pilot) else pilot

@@ -30,10 +30,15 @@ METAVARS = {"latency-ms": "MS", "jitter-ms": "MS", "loss": "P", "burst-ms": "MS"
             "baud": "BAUD", "corrupt": "P"}
 
 DEFAULTS = {
-    "airframe": "quad-1250", "link": "udpout:127.0.0.1:14540", "clock": "realtime",
-    "rate": 50.0, "physics_rate": 1000.0, "seed": 0, "truth": None, "protocol": "mavhil",
+    "airframe": "quad-1250", "link": None, "clock": "realtime",
+    "rate": None, "physics_rate": 1000.0, "seed": 0, "truth": None, "protocol": "mavhil",
     "tlog": None, "signing_key": None, "command_timeout_s": 0.5, "duration_s": None,
     "speed": 1.0, "lockstep_timeout_s": 1.0, "sensors": "realistic", "quiet": False,
+}
+#: what "link" and "rate" default to (None above) for each protocol
+PROTOCOL_DEFAULTS = {
+    "mavhil": {"link": "udpout:127.0.0.1:14540", "rate": 50.0},
+    "px4-hil": {"link": "tcpin:0.0.0.0:4560", "rate": 250.0},  # PX4's simulator port, HIL_SENSOR
 }
 
 
@@ -46,12 +51,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="bundled airframe or TOML file (default quad-1250; see `mavhil airframes`)")
     p.add_argument("--link", default=S, metavar="ADDR",
                    help="vehicle link: udpout:H:P, udpin:H:P, tcp:H:P, tcpin:H:P or DEVICE,BAUD "
-                        "(default udpout:127.0.0.1:14540)")
+                        "(default udpout:127.0.0.1:14540; with --protocol px4-hil "
+                        "tcpin:0.0.0.0:4560, where PX4 connects)")
     p.add_argument("--clock", choices=("realtime", "lockstep"), default=S,
                    help="realtime: paced by the wall clock; lockstep: each frame waits for its "
                         "setpoint (default realtime)")
-    p.add_argument("--rate", type=float, default=S, metavar="HZ", help="radio frames per second "
-                   "(default 50)")
+    p.add_argument("--rate", type=float, default=S, metavar="HZ",
+                   help="radio frames per second (default 50); with --protocol px4-hil, "
+                        "HIL_SENSOR messages per second (default 250)")
     p.add_argument("--physics-rate", type=float, default=S, metavar="HZ",
                    help="physics steps per second (default 1000)")
     for name, (_, text, _) in IMPAIRMENTS.items():
@@ -68,8 +75,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--truth", default=S, metavar="ADDR",
                    help="send HIL_STATE_QUATERNION and LOCAL_POSITION_NED truth every frame here, "
                         "e.g. udpout:127.0.0.1:14570")
-    p.add_argument("--protocol", choices=("mavhil",), default=S,
-                   help="mavhil: HIGHRES_IMU + ATTITUDE_QUATERNION stream (px4-hil: not yet)")
+    p.add_argument("--protocol", choices=("mavhil", "px4-hil"), default=S,
+                   help="mavhil: HIGHRES_IMU + ATTITUDE_QUATERNION stream (default); px4-hil: "
+                        "PX4's simulator protocol (HIL_SENSOR, HIL_GPS, HIL_STATE_QUATERNION "
+                        "out, HIL_ACTUATOR_CONTROLS in; PX4's lockstep)")
     p.add_argument("--tlog", default=S, metavar="PATH", help="record the vehicle link here")
     p.add_argument("--signing-key", default=S, metavar="FILE",
                    help="MAVLink 2 signing key file (created 0600 if missing)")
@@ -90,7 +99,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 _TEXT = ("airframe", "link", "truth", "tlog", "signing_key")
-_CHOICES = {"clock": ("realtime", "lockstep"), "protocol": ("mavhil",),
+_CHOICES = {"clock": ("realtime", "lockstep"), "protocol": ("mavhil", "px4-hil"),
             "sensors": ("realistic", "ideal")}
 _POSITIVE = ("rate", "physics_rate", "speed", "command_timeout_s", "lockstep_timeout_s",
              "duration_s")
@@ -151,6 +160,9 @@ def settings(args: argparse.Namespace) -> dict:
             continue
         _check("--" + key.replace("_", "-"), key, value)
         merged[key] = value
+    for key, value in PROTOCOL_DEFAULTS[merged["protocol"]].items():
+        if merged[key] is None:
+            merged[key] = value
     return merged
 
 
@@ -214,11 +226,15 @@ def build(s: dict) -> Sitl:
         truth = open_link(s["truth"], source_system=1, source_component=1,
                           timesync_period_s=None, stats=False)
         links.append(truth)
-    endpoint = PlantEndpoint(plant, radio, link.codec,
-                             EndpointConfig(command_timeout_s=s["command_timeout_s"],
-                                            frame_rate=s["rate"]))
-    server = SitlServer(endpoint, link, truth=truth, clock=s["clock"], speed=s["speed"],
-                        lockstep_timeout_s=s["lockstep_timeout_s"], duration_s=s["duration_s"])
+    endpoint_class, server_class = PlantEndpoint, SitlServer
+    if s["protocol"] == "px4-hil":
+        from sitl.px4hil import Px4HilEndpoint, Px4HilServer
+        endpoint_class, server_class = Px4HilEndpoint, Px4HilServer
+    endpoint = endpoint_class(plant, radio, link.codec,
+                              EndpointConfig(command_timeout_s=s["command_timeout_s"],
+                                             frame_rate=s["rate"]))
+    server = server_class(endpoint, link, truth=truth, clock=s["clock"], speed=s["speed"],
+                          lockstep_timeout_s=s["lockstep_timeout_s"], duration_s=s["duration_s"])
     return Sitl(server, endpoint, links)
 
 

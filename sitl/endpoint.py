@@ -95,6 +95,9 @@ class PlantEndpoint:
     #: (sitl/px4hil.py: HIL_SENSOR)
     STREAMS: tuple[StreamSpec, ...] = STREAMS
     ANCHOR = "HIGHRES_IMU"
+    #: (on-demand stream, the SensorFrame field whose new samples it sends)
+    ON_DEMAND: tuple[tuple[str, str], ...] = tuple(zip(SENSOR_STREAMS, (
+        "range", "gps", "battery", "rotor_speeds")))
 
     def __init__(self, plant: Plant, radio: Radio, codec: Codec,
                  config: EndpointConfig | None = None):
@@ -190,8 +193,8 @@ class PlantEndpoint:
         self._frame = sample = sensors.sample(truth) if sensors is not None else \
             ideal_frame(truth)
         self.stats.frames += 1
-        for name, value in zip(SENSOR_STREAMS, (sample.range, sample.gps, sample.battery,
-                                                sample.rotor_speeds)):
+        for name, attr in self.ON_DEMAND:
+            value = getattr(sample, attr)
             if value is not None:  # a new sample: newest wins if the last one still waits
                 self._latest[name] = value
                 self.scheduler.offer(name)
@@ -285,7 +288,7 @@ class PlantEndpoint:
         n = self.n
         motors = tuple(msg.controls[:n])
         tilts = tuple(msg.controls[n:2 * n]) if self.airframe.tilting else ()
-        bad = _refusal(motors, 0.0, 1.0, "motor") or _refusal(tilts, -1.0, 1.0, "tilt")
+        bad = refusal(motors, 0.0, 1.0, "motor") or refusal(tilts, -1.0, 1.0, "tilt")
         if bad or not self._fresh(msg.time_usec):
             return self._refuse(bad, now) if bad else None
         self._armed = bool(msg.mode & wire.ARMED_FLAG)
@@ -303,9 +306,9 @@ class PlantEndpoint:
                       ((IGNORE_ROLL_RATE, msg.body_roll_rate),
                        (IGNORE_PITCH_RATE, msg.body_pitch_rate),
                        (IGNORE_YAW_RATE, msg.body_yaw_rate)))
-        bad = _refusal(rates, -1e3, 1e3, "body rate")
+        bad = refusal(rates, -1e3, 1e3, "body rate")
         if not bad and not mask & IGNORE_ATTITUDE:
-            bad = _refusal(q, -1.0 - 1e-3, 1.0 + 1e-3, "quaternion")
+            bad = refusal(q, -1.0 - 1e-3, 1.0 + 1e-3, "quaternion")
             if not bad and abs(math.sqrt(sum(c * c for c in q)) - 1.0) > 1e-3:
                 bad = "attitude quaternion not unit"
         if mask & IGNORE_THRUST:
@@ -313,7 +316,7 @@ class PlantEndpoint:
             thrust = previous.thrust if previous is not None else 0.0
         else:
             thrust = msg.thrust
-            bad = bad or _refusal((thrust,), 0.0, 1.0, "thrust")
+            bad = bad or refusal((thrust,), 0.0, 1.0, "thrust")
         usec = msg.time_boot_ms * 1000
         if bad or not self._fresh(usec):
             return self._refuse(bad, now) if bad else None
@@ -357,7 +360,8 @@ class PlantEndpoint:
                      f"No setpoint for {self.config.command_timeout_s:g} s: motors cut")
 
 
-def _refusal(values: tuple, lo: float, hi: float, what: str) -> str:
+def refusal(values: tuple, lo: float, hi: float, what: str) -> str:
+    """Why ``values`` may not be applied (NaN, infinite, outside [lo, hi]); "" when they may."""
     for i, v in enumerate(values):
         if not math.isfinite(v):
             return f"{what} {i} is {v}"

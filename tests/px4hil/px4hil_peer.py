@@ -1,0 +1,186 @@
+"""An independent stand-in for PX4 on the simulator link, and a way to run ``mavhil sitl
+--protocol px4-hil``.
+
+The peer is pymavlink alone (its own ``MAVLink`` object packs and parses; nothing from
+mavhil.link) on a TCP client socket to the plant's ephemeral port on 127.0.0.1, as PX4's
+simulator_mavlink connects to the simulator's port 4560. The plant is built exactly as
+``mavhil sitl`` builds it (sitl/cli.py) and runs in a thread every test stops and joins.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import select
+import socket
+import threading
+
+import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink is imported)
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mavhil.airframe import load_airframe
+
+M = mavlink2
+PX4 = (1, 1)  # PX4's sysid/compid
+
+
+class _Sink:
+    def __init__(self):
+        self.buf = bytearray()
+
+    def write(self, b) -> None:
+        self.buf.extend(b)
+
+
+class Px4Peer:
+    """A TCP client speaking pymavlink, answering like PX4 (HIL_ACTUATOR_CONTROLS)."""
+
+    def __init__(self, port: int):
+        self.sock = socket.create_connection(("127.0.0.1", port), timeout=5.0)
+        self.sock.setblocking(False)
+        self._sink = _Sink()
+        self.mav = M.MAVLink(self._sink, srcSystem=PX4[0], srcComponent=PX4[1])
+        self.mav.robust_parsing = True
+        self.closed_by_plant = False
+
+    def recv(self, timeout: float) -> list:
+        """Messages that arrive within ``timeout`` s (whatever is ready after the first bytes)."""
+        out = []
+        ready, _, _ = select.select([self.sock], [], [], timeout)
+        if not ready:
+            return out
+        for _ in range(256):
+            try:
+                data = self.sock.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                break
+            if not data:
+                self.closed_by_plant = True
+                break
+            out.extend(m for m in (self.mav.parse_buffer(data) or [])
+                       if m.get_type() != "BAD_DATA")
+        return out
+
+    def send(self, msg) -> None:
+        self.mav.send(msg)
+        data = bytes(self._sink.buf)
+        self._sink.buf.clear()
+        self.sock.setblocking(True)
+        try:
+            self.sock.sendall(data)
+        finally:
+            self.sock.setblocking(False)
+
+    def actuators(self, motors, armed: bool = True, time_usec: int = 0) -> None:
+        controls = list(motors) + [0.0] * (16 - len(motors))
+        self.send(self.mav.hil_actuator_controls_encode(
+            time_usec, controls, M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0,
+            M.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP))
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def hover_u(v_batt: float, airframe_name: str = "quad-1250") -> float:
+    """The motor command that holds the airframe's hover speed at battery voltage ``v_batt``."""
+    af = load_airframe(airframe_name)
+    return af.motor.command(af.hover_omega() / af.motor.gain, v_batt, af.battery.nominal_v)
+
+
+def of_type(msgs, kind: str) -> list:
+    return [m for m in msgs if m.get_type() == kind]
+
+
+def serve(peer: Px4Peer, answer, *, max_sensors: int, timeout: float = 2.0,
+          alive=None, max_polls: int = 100_000) -> list:
+    """Receive until ``max_sensors`` HIL_SENSOR arrived, or nothing came for ``timeout`` s, or
+    (given ``alive``) the server has ended and nothing more came within 0.1 s; ``answer(msg)``
+    is called for each HIL_SENSOR, up to ``max_sensors`` (it may send). Returns every message
+    received (a last batch may hold more sensor messages than were answered)."""
+    got, n = [], 0
+    for _ in range(max_polls):
+        if n >= max_sensors:
+            break
+        batch = peer.recv(0.1 if alive is not None else timeout)
+        if not batch:
+            if alive is None or not alive():
+                break
+            continue
+        for m in batch:
+            got.append(m)
+            if m.get_type() == "HIL_SENSOR" and n < max_sensors:
+                n += 1
+                answer(m)
+    return got
+
+
+def until_quiet(peer: Px4Peer, quiet_s: float = 0.5, max_polls: int = 10_000) -> list:
+    """Everything that arrives until nothing has come for ``quiet_s`` seconds."""
+    got = []
+    for _ in range(max_polls):
+        batch = peer.recv(quiet_s)
+        if not batch:
+            break
+        got.extend(batch)
+    return got
+
+
+def build_sitl(argv: list[str]):
+    from sitl import cli
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    return cli.build(cli.settings(parser.parse_args(argv)))
+
+
+def port_of(sitl) -> int:
+    return sitl.links[0].local_address[1]
+
+
+class Running:
+    def __init__(self, sitl):
+        self.sitl = sitl
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, name="px4hil-server", daemon=True)
+
+    def _run(self) -> None:
+        try:
+            self.sitl.server.run()
+        except BaseException as exc:  # noqa: BLE001  (re-raised in the test's thread)
+            self.error = exc
+
+    @property
+    def alive(self) -> bool:
+        return self.thread.is_alive()
+
+    def wait(self, timeout: float) -> None:
+        self.thread.join(timeout)
+
+    def finish(self) -> None:
+        self.sitl.server.stop()
+        self.thread.join(10.0)
+        self.sitl.close()
+        assert not self.thread.is_alive(), "the sitl server thread did not stop"
+        if self.error is not None:
+            raise self.error
+
+
+PX4_ARGS = ["--protocol", "px4-hil", "--link", "tcpin:127.0.0.1:0", "--sensors", "ideal",
+            "--quiet"]
+
+
+@contextlib.contextmanager
+def px4_sitl(extra: list[str], setup=None):
+    """``mavhil sitl --protocol px4-hil`` on an ephemeral TCP port, in a thread; always ended."""
+    sitl = build_sitl(PX4_ARGS + extra)
+    try:
+        if setup is not None:
+            setup(sitl)
+    except BaseException:
+        sitl.close()
+        raise
+    run = Running(sitl)
+    run.thread.start()
+    try:
+        yield run
+    finally:
+        run.finish()

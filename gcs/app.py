@@ -11,6 +11,7 @@ priority binding: the emergency stop works from every screen.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 from rich.text import Text
@@ -89,7 +90,7 @@ class FlightScreen(Screen):
 
     def on_mount(self) -> None:
         self.drawn = list(self.query("AttitudePanel, StateBanner, MotorBars, PlotPanel, "
-                                     "MessageLog").results())
+                                     "LinkPanel, MessageLog").results())
         self.link_panel = self.query_one(LinkPanel)
         self.banner = self.query_one(StateBanner)
         self.pad = self.query_one(TiltPad)
@@ -260,7 +261,7 @@ class GcsApp(App):
     refresh_hz : refresh tick rate (≥ 20 Hz).
     """
 
-    CSS_PATH = "app.tcss"
+    CSS_PATH = Path(__file__).with_name("app.tcss")  # absolute: subclasses elsewhere find it
     ENABLE_COMMAND_PALETTE = False
     TITLE = "mavhil pilot console"
     BINDINGS = [
@@ -287,9 +288,9 @@ class GcsApp(App):
         self.refresh_hz = refresh_hz
         self.takeoff_altitude_m = takeoff_altitude_m
         self.ticks = 0
-        self.redraws = 0
+        self.redraws = 0  # ticks that repainted something
+        self.rows_repainted = 0
         self._board_was_stale = False
-        self._slow = 0
         self.attitude_every = 1  # redraw the horizon every n-th tick
 
     def get_default_screen(self) -> Screen:
@@ -319,12 +320,16 @@ class GcsApp(App):
         self.ticks += 1
         if self.worker is not None:
             tm, board = self.telemetry, self.board
-            for source, msg, t in self.worker.drain():
-                if source == "board":
+            for source, item, t in self.worker.drain():
+                if source == "vehicle":
+                    tm.update(item, t)
+                elif source == "link":
+                    tm.update_link(item, t)
+                elif source == "board":
                     if board is not None:
-                        board.update(msg, t)
-                else:
-                    tm.update(msg, t)
+                        board.update(item, t)
+                elif source == "error":
+                    tm.note_local(f"link error: {item}", t, 2)
         self.pilot.step(now)
         if self.worker is not None:
             self.worker.set_manual(*self.pilot.manual_control())
@@ -337,37 +342,26 @@ class GcsApp(App):
         self._redraw()
 
     def _redraw(self) -> None:
+        """Update the widgets that are due this tick and whose data changed; each repaints only
+        its changed rows. A tick where nothing changed costs a few comparisons."""
         screen = self.screen
-        drew = False
         if isinstance(screen, ParamScreen):
             screen.refresh_table()
-        try:
-            flight = self.get_screen_stack_flight()
-        except LookupError:
-            return
+        flight = self.get_screen_stack_flight()
         if flight is None or flight.pad is None:
             return
-        self._slow = (self._slow + 1) % 5
+        ticks = self.ticks
+        rows = 0
         for w in flight.drawn:
-            # slow-moving or dense panels at 1/5 of the tick rate, in different ticks
-            if isinstance(w, PlotPanel) and self._slow != 2:
-                continue
-            if isinstance(w, MotorBars) and self._slow not in (1, 3):
-                continue
-            if isinstance(w, AttitudePanel) and self.ticks % self.attitude_every:
-                continue
-            if w.dirty():
-                w.refresh()
-                drew = True
+            every = self.attitude_every if isinstance(w, AttitudePanel) else w.every
+            if ticks % every == w.phase % every and w.dirty():
+                rows += w.update()
         pad = flight.pad
         pad.board_warning = self.board is not None and self.board.stale(self.clock())
         if pad.dirty():
-            pad.refresh()
-            drew = True
-        if self._slow == 0:  # link figures are averages: 5 Hz is plenty
-            flight.link_panel.refresh()
-            drew = True
-        self.redraws += drew
+            rows += pad.update()
+        self.redraws += rows > 0
+        self.rows_repainted += rows
 
     def get_screen_stack_flight(self) -> FlightScreen | None:
         for s in self.screen_stack:
@@ -389,7 +383,8 @@ class GcsApp(App):
         if flight is not None and flight.pad is not None:
             banner = flight.banner
             banner.estop = True
-            banner.refresh()
+            if banner.dirty():
+                banner.update()
 
     def action_arm(self) -> None:
         def done(ok: bool | None) -> None:
@@ -457,10 +452,9 @@ def run_gcs(connect: str = "udpin:0.0.0.0:14550", signing_key: str | bytes | Non
     given, is called twice a second from the UI loop; a string it returns quits the console
     with that reason (``mavhil up`` uses it to stop when a child program dies).
     """
-    from gcs.link_worker import LinkWorker, load_signing_key
+    from gcs.link_worker import LinkWorker
 
-    key = load_signing_key(signing_key) if isinstance(signing_key, str) else signing_key
-    worker = LinkWorker(connect, signing_key=key, tlog=tlog, pilot_board=pilot_board)
+    worker = LinkWorker(connect, signing=signing_key, tlog=tlog, pilot_board=pilot_board)
     board = PilotBoard() if pilot_board else None
     app = GcsApp(worker=worker, board=board)
     app.watch = watch
@@ -473,8 +467,9 @@ def run_gcs(connect: str = "udpin:0.0.0.0:14550", signing_key: str | bytes | Non
             worker.stop()
     if print_cpu:
         wall = max(time.monotonic() - w0, 1e-9)
-        print(f"console CPU {100 * (time.process_time() - c0) / wall:.1f} % of one core, "
-              f"refresh {app.ticks / wall:.1f} Hz")
+        print(f"console CPU {100 * (time.process_time() - c0) / wall:.1f} % of one core "
+              f"(process time / wall: UI, link worker and input threads; the link worker "
+              f"{100 * worker.cpu_s / wall:.1f} %), refresh {app.ticks / wall:.1f} Hz")
     return result
 
 

@@ -11,15 +11,18 @@ ATTITUDE in rad; LOCAL_POSITION_NED in m (NED, altitude = −z, climb = −vz); 
 in mV, remaining in %; BATTERY_STATUS voltages in mV per cell; SERVO_OUTPUT_RAW in µs
 (1000–2000 mapped to 0..1); ACTUATOR_OUTPUT_STATUS already 0..1 (tilt servos −1..1).
 
-Link statistics (per the contract in ../shared/DESIGN.md, "The MAVLink contract"):
+Link statistics (per the contract in ../shared/DESIGN.md, "The MAVLink contract") come from
+the link layer (``mavhil.link``: sequence accounting per sender, per-type rates, TIMESYNC round
+trip), as `LinkReport` snapshots fed with ``update_link(report, now)`` — plain values, so the
+model is tested without sockets. From the reports at ``t0`` (the oldest within the window) and
+``t1`` (the newest):
 
-- loss % from gaps in the 8-bit MAVLink sequence number per (sysid, compid) over a sliding
-  window: ``loss = lost / (lost + received)``, ``lost = Σ ((seq − seq_prev − 1) mod 256)``;
-- rate of each message type in Hz and bytes/s over the same window;
-- round-trip time from a TIMESYNC answer (``tc1 ≠ 0``) to our request: ``rtt = now − ts1``
-  where ``ts1`` is the time (ns, same clock) we put in the request;
-- level ``ok`` / ``amber`` / ``red`` from loss, RTT and silence; "link lost" after
-  ``lost_after_s`` (1 s) of silence.
+- loss % over the window: ``loss = Δlost / (Δlost + Δreceived)``, where ``lost`` counts the
+  gaps ``(seq − seq_prev − 1) mod 256`` in each sender's 8-bit sequence number;
+- bytes/s ``= Δbytes_in / (t1 − t0)``; the rate of each message type in Hz is the link's own;
+- round-trip time: the link's TIMESYNC estimate (``rtt = t3 − ts1`` per answer, averaged);
+- level ``ok`` / ``amber`` / ``red`` from loss, RTT and silence (time since the last message
+  ``update`` saw); "link lost" after ``lost_after_s`` (1 s) of silence.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from mavhil.geometry import quat_to_euler
 __all__ = [
     "DEFAULT_MODES",
     "LinkHealth",
-    "LinkStats",
+    "LinkReport",
     "LogEntry",
     "ParamEntry",
     "TelemetryModel",
@@ -101,82 +104,49 @@ class LinkHealth:
     lost: bool
     level: str  # "ok" | "amber" | "red"
     received: int
+    signature_errors: int = 0
+    crc_errors: int = 0
+    tx_dropped: int = 0
 
 
-class LinkStats:
-    """Sliding-window link statistics from received messages (sequence gaps, rates, bytes)."""
+@dataclass(frozen=True)
+class LinkReport:
+    """A snapshot of the link layer's statistics (``mavhil.link.LinkStats``), taken by the
+    thread that owns the link and handed to the UI (a plain value: safe across threads).
 
-    def __init__(self, window_s: float = 2.0):
-        self.window_s = window_s
-        self._events: deque[tuple[float, str, int, int]] = deque()  # (t, type, bytes, lost)
-        self._last_seq: dict[tuple[int, int], int] = {}
-        self._n = 0
-        self._lost = 0
-        self._bytes = 0
-        self._per_type: dict[str, int] = {}
-        self.total = 0
-        self.t_first: float | None = None
-        self.t_last: float | None = None
+    Counters are totals since the link opened; the model turns two reports ``window_s`` apart
+    into windowed figures. ``rx_rates`` are the link's own sliding-window rates (Hz per message
+    type); ``rtt_s`` is the TIMESYNC round trip (exponential average), None before a sample.
+    """
 
-    def add(self, msg: Any, now: float) -> None:
-        """Count one received message at time ``now`` (s)."""
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        seq = msg.get_seq()
-        prev = self._last_seq.get(src)
-        lost = 0 if prev is None else (seq - prev - 1) % 256
-        if lost > 128:  # a duplicate or reordering, not 200 lost packets
-            lost = 0
-        self._last_seq[src] = seq
-        try:
-            nbytes = len(msg.get_msgbuf())
-        except (TypeError, AttributeError):
-            nbytes = 0
-        mtype = msg.get_type()
-        self._events.append((now, mtype, nbytes, lost))
-        self._n += 1
-        self._lost += lost
-        self._bytes += nbytes
-        self._per_type[mtype] = self._per_type.get(mtype, 0) + 1
-        self.total += 1
-        if self.t_first is None:
-            self.t_first = now
-        self.t_last = now
-        self._prune(now)
+    packets_in: int = 0
+    bytes_in: int = 0
+    packets_out: int = 0
+    bytes_out: int = 0
+    received: int = 0  # packets counted in the per-sender sequence accounting
+    lost: int = 0  # sequence gaps, summed over senders
+    rx_rates: Mapping[str, float] = field(default_factory=dict)
+    rtt_s: float | None = None
+    rtt_min_s: float | None = None
+    crc_errors: int = 0
+    signature_errors: int = 0
+    tx_dropped: int = 0
+    signing: bool = False  # the link signs and verifies
 
-    def _prune(self, now: float) -> None:
-        t0 = now - self.window_s
-        ev = self._events
-        while ev and ev[0][0] < t0:
-            _, mtype, nbytes, lost = ev.popleft()
-            self._n -= 1
-            self._lost -= lost
-            self._bytes -= nbytes
-            c = self._per_type[mtype] - 1
-            if c:
-                self._per_type[mtype] = c
-            else:
-                del self._per_type[mtype]
-
-    def _span(self, now: float) -> float:
-        if self.t_first is None:
-            return self.window_s
-        return max(min(self.window_s, now - self.t_first), 1e-3)
-
-    def loss_pct(self, now: float) -> float:
-        """Lost / (lost + received) over the window, in %."""
-        self._prune(now)
-        tot = self._n + self._lost
-        return 100.0 * self._lost / tot if tot else 0.0
-
-    def rates_hz(self, now: float) -> dict[str, float]:
-        """Messages per second of each type over the window."""
-        self._prune(now)
-        span = self._span(now)
-        return {k: v / span for k, v in sorted(self._per_type.items())}
-
-    def bytes_per_s(self, now: float) -> float:
-        self._prune(now)
-        return self._bytes / self._span(now)
+    @classmethod
+    def from_stats(cls, stats: Any, signing: bool = False) -> "LinkReport":
+        """Snapshot a ``mavhil.link.LinkStats`` (read on the thread that owns its link)."""
+        senders = list(stats.senders.values())
+        have_rtt = stats.timesync_samples > 0
+        return cls(
+            packets_in=stats.packets_in, bytes_in=stats.bytes_in,
+            packets_out=stats.packets_out, bytes_out=stats.bytes_out,
+            received=sum(s.received for s in senders), lost=sum(s.lost for s in senders),
+            rx_rates=stats.rx_rates(),
+            rtt_s=stats.rtt_s if have_rtt else None,
+            rtt_min_s=stats.rtt_min_s if have_rtt else None,
+            crc_errors=stats.crc_errors, signature_errors=stats.signature_errors,
+            tx_dropped=stats.tx_dropped, signing=signing)
 
 
 def _ring(window_s: float, rate_hz: float = 60.0) -> deque:
@@ -193,6 +163,7 @@ class TelemetryModel:
     log_size : number of log lines kept (newest first).
     lost_after_s : silence after which the link is "lost" (s).
     vehicle_sysid : only messages from this system update the vehicle state (None = any).
+    stats_window_s : window of the loss and bytes/s figures (s).
     """
 
     def __init__(
@@ -244,8 +215,12 @@ class TelemetryModel:
         self.params: dict[str, ParamEntry] = {}
         self.param_count: int | None = None
         # link
-        self.stats = LinkStats(stats_window_s)
-        self.rtt_s: float | None = None
+        self.stats_window_s = stats_window_s
+        self.report: LinkReport | None = None  # the newest
+        self._reports: deque[tuple[float, LinkReport]] = deque()
+        self.received = 0  # messages folded in
+        self.t_first: float | None = None
+        self.t_last: float | None = None
         self.signed = False
         self._acked: dict[int, tuple[int, float]] = {}  # command → (result, t)
         # plots: (t, value) ring buffers
@@ -264,12 +239,13 @@ class TelemetryModel:
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
             return
-        self.stats.add(msg, now)
+        self.received += 1
+        if self.t_first is None:
+            self.t_first = now
+        self.t_last = now
         self.signed = bool(getattr(msg, "_signed", False))
-        self.rev["link"] += 1
         if self.vehicle_sysid is not None and msg.get_srcSystem() != self.vehicle_sysid:
-            if mtype != "TIMESYNC":
-                return
+            return
         handler = getattr(self, "_on_" + mtype, None)
         if handler is not None:
             handler(msg, now)
@@ -408,12 +384,38 @@ class TelemetryModel:
             entry.requested = None
         self._bump("params")
 
-    def _on_TIMESYNC(self, msg: Any, now: float) -> None:
-        # An answer to our request echoes our ts1 with tc1 set (ns on our clock).
-        if msg.tc1 != 0 and msg.ts1 > 0:
-            rtt = now - msg.ts1 * 1e-9
-            if 0.0 <= rtt < 60.0:
-                self.rtt_s = rtt
+    def update_link(self, report: LinkReport, now: float) -> None:
+        """Fold in a `LinkReport` taken at ``now`` (s). Keeps the reports of the last
+        ``stats_window_s`` plus one older (the window's base)."""
+        self.report = report
+        hist = self._reports
+        hist.append((now, report))
+        t0 = now - self.stats_window_s
+        while len(hist) >= 2 and hist[1][0] <= t0:
+            hist.popleft()
+        self.rev["link"] += 1
+
+    @property
+    def rtt_s(self) -> float | None:
+        """The link's TIMESYNC round trip (s), None before the first answer."""
+        return None if self.report is None else self.report.rtt_s
+
+    def _windowed(self) -> tuple[float, float]:
+        """(loss %, bytes/s) between the window's base report and the newest (module doc);
+        the first report counts from the link's opening (loss only)."""
+        hist = self._reports
+        if not hist:
+            return 0.0, 0.0
+        t1, r1 = hist[-1]
+        if len(hist) == 1:
+            t0, lost0, rx0, b0 = t1, 0, 0, r1.bytes_in
+        else:
+            t0, r0 = hist[0]
+            lost0, rx0, b0 = r0.lost, r0.received, r0.bytes_in
+        dlost, drx = r1.lost - lost0, r1.received - rx0
+        loss = 100.0 * dlost / (dlost + drx) if dlost + drx > 0 else 0.0
+        bps = (r1.bytes_in - b0) / (t1 - t0) if t1 > t0 else 0.0
+        return loss, bps
 
     # ------------------------------------------------------------------ the console's own acts
     def note_param_set(self, name: str, value: float) -> None:
@@ -441,10 +443,10 @@ class TelemetryModel:
     def link(self, now: float) -> LinkHealth:
         """Link health at time ``now``: amber if loss > 5 %, RTT > 0.15 s or 0.3 s of silence;
         red if loss > 20 %, RTT > 0.5 s or silent longer than ``lost_after_s`` (then "lost")."""
-        st = self.stats
-        silence = math.inf if st.t_last is None else max(now - st.t_last, 0.0)
+        silence = math.inf if self.t_last is None else max(now - self.t_last, 0.0)
         lost = silence > self.lost_after_s
-        loss = st.loss_pct(now)
+        loss, bps = self._windowed()
+        rep = self.report
         rtt = self.rtt_s
         if lost or loss > 20.0 or (rtt is not None and rtt > 0.5):
             level = "red"
@@ -455,13 +457,16 @@ class TelemetryModel:
         return LinkHealth(
             rtt_s=rtt,
             loss_pct=loss,
-            rates_hz=st.rates_hz(now),
-            bytes_per_s=st.bytes_per_s(now),
+            rates_hz=dict(rep.rx_rates) if rep is not None else {},
+            bytes_per_s=bps,
             signed=self.signed,
             silence_s=silence,
             lost=lost,
             level=level,
-            received=st.total,
+            received=self.received,
+            signature_errors=rep.signature_errors if rep is not None else 0,
+            crc_errors=rep.crc_errors if rep is not None else 0,
+            tx_dropped=rep.tx_dropped if rep is not None else 0,
         )
 
     def sorted_params(self) -> list[ParamEntry]:

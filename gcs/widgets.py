@@ -2,7 +2,9 @@
 post messages for what the user did (messages up); none imports pymavlink.
 
 Each widget names the model sections it draws (``sections``); the app's refresh tick compares
-their revision counters and calls ``refresh()`` only on widgets whose data changed.
+their revision counters and calls ``update()`` only on widgets whose data changed, and
+``update()`` repaints only the rows that differ (``LineWidget``), so Textual composites a few
+lines per frame instead of whole panels.
 """
 
 from __future__ import annotations
@@ -10,7 +12,11 @@ from __future__ import annotations
 import math
 from typing import Iterable
 
+from rich.cells import cell_len
+from rich.segment import Segment
+from rich.style import Style
 from rich.text import Text
+from textual.geometry import Region
 from textual.message import Message
 from textual.strip import Strip
 from textual.widget import Widget
@@ -34,32 +40,48 @@ SKY = "#2f6fb0"
 GROUND = "#7a4a1e"
 DEG = 180.0 / math.pi
 
+Line = list  # of rich Segments: one content row
 
-class _Runs:
-    """Builds a Text from (chars, style) pieces, merging neighbours of equal style: far fewer
-    spans and segments for Textual to compose than one per cell."""
+_STYLES: dict[str, Style | None] = {"": None}
 
-    __slots__ = ("text", "_buf", "_style")
 
-    def __init__(self, text: Text | None = None):
-        self.text = text if text is not None else Text(no_wrap=True, overflow="crop")
+def _style(spec: str) -> Style | None:
+    """A rich Style for a style string, parsed once per process."""
+    st = _STYLES.get(spec)
+    if st is None and spec not in _STYLES:
+        st = _STYLES[spec] = Style.parse(spec)
+    return st
+
+
+class _Lines:
+    """Builds rows of Segments from (chars, style string) pieces, merging neighbours of equal
+    style: few segments per row for Textual to compose, and no rich Text to render."""
+
+    __slots__ = ("lines", "_buf", "_spec")
+
+    def __init__(self):
+        self.lines: list[Line] = [[]]
         self._buf: list[str] = []
-        self._style = ""
+        self._spec = ""
 
-    def add(self, chars: str, style: str = "") -> None:
-        if style != self._style:
+    def add(self, chars: str, spec: str = "") -> None:
+        if spec != self._spec:
             self.flush()
-            self._style = style
+            self._spec = spec
         self._buf.append(chars)
 
     def flush(self) -> None:
         if self._buf:
-            self.text.append("".join(self._buf), style=self._style or None)
+            self.lines[-1].append(Segment("".join(self._buf), _style(self._spec)))
             self._buf = []
 
-    def done(self) -> Text:
+    def newline(self) -> None:
         self.flush()
-        return self.text
+        self.lines.append([])
+
+    def done(self) -> list[Line]:
+        self.flush()
+        return self.lines
 
 
 def _fmt(v: float | None, fmt: str, scale: float = 1.0) -> str:
@@ -67,52 +89,120 @@ def _fmt(v: float | None, fmt: str, scale: float = 1.0) -> str:
 
 
 class LineWidget(Widget):
-    """Draws a rich ``Text`` from ``build()`` through Textual's line API: the text is turned
-    into strips once per ``refresh()`` and each line is served from that cache. This skips
-    Textual's Content conversion, several times cheaper than ``render()`` for dense drawings."""
+    """Draws rows of Segments from ``build()`` through Textual's line API, and repaints only
+    the rows that changed.
+
+    ``update()`` rebuilds the rows, compares each with what is on screen and calls
+    ``refresh(region)`` for the changed rows only, so Textual re-renders (borders, filters,
+    compositing) just those lines; an unchanged widget costs one build and a comparison.
+    Textual's own repaints (first paint, resize, a CSS class change) are served from the same
+    cache, rebuilt if the size or the base style changed."""
 
     def __init__(self, **kw):
         super().__init__(**kw)
-        self._strips: list[Strip] | None = None
+        self._rows: list[Line] = []  # what build() returned last
+        self._lines: list[Strip] = []  # the same rows as strips: width-fitted, base style applied
+        self._key: tuple | None = None  # (width, height, base style) the strips were made for
         self._blank = Strip.blank(0)
+        self._combined: dict[Style | None, Style] = {}
+        self.repainted = 0  # rows repainted by update(), for the bench
 
-    def build(self) -> Text:
+    def build(self) -> list[Line]:
+        """The content rows (each a list of Segments), at most ``self.size.height`` of them."""
         raise NotImplementedError
 
-    def render(self) -> Text:  # for snapshot/export paths that ask for it
-        return self.build()
+    def _strip(self, row: Line, width: int, base: Style) -> Strip:
+        """One row as a strip exactly ``width`` cells wide with the widget's base style under
+        every segment (what Strip.crop_extend + apply_style do, with the styles combined once
+        per style instead of once per segment and frame)."""
+        combined = self._combined
+        segs = []
+        used = 0
+        for text, style, _ in row:
+            st = combined.get(style)
+            if st is None:
+                st = combined[style] = base + style if style is not None else base
+            n = cell_len(text)
+            if used + n > width:
+                return Strip(row).crop_extend(0, width, None).apply_style(base)
+            segs.append(Segment(text, st))
+            used += n
+        if used < width:
+            segs.append(Segment(" " * (width - used), base))
+        return Strip(segs, width)
 
-    def refresh(self, *args, **kw):
-        self._strips = None
-        return super().refresh(*args, **kw)
+    def _make(self) -> None:
+        """Build the rows and all their strips for the current size and base style."""
+        width, height = self.size
+        base = self.rich_style
+        self._combined = {}
+        self._rows = self.build()[:height]
+        self._lines = [self._strip(row, width, base) for row in self._rows]
+        self._blank = Strip.blank(width, base)
+        self._key = (width, height, base)
 
-    def on_resize(self, event) -> None:
-        self._strips = None
+    def update(self) -> int:
+        """Rebuild and repaint the rows that differ from the last build; returns how many."""
+        if not self.is_mounted or not self.size:
+            return 0
+        width, height = self.size
+        key = self._key
+        if key is None or key[0] != width or key[1] != height:
+            self._make()
+            super().refresh()
+            self.repainted += height
+            return height
+        base = key[2]
+        old = self._rows
+        new = self.build()[:height]
+        self._rows = new
+        lines = self._lines
+        regions = []
+        n_old, n_new = len(old), len(new)
+        y = 0
+        for y in range(max(n_old, n_new)):
+            if y < n_old and y < n_new and old[y] == new[y]:
+                continue
+            if y < n_new:
+                strip = self._strip(new[y], width, base)
+                if y < len(lines):
+                    lines[y] = strip
+                else:
+                    lines.append(strip)
+            regions.append(Region(0, y, width, 1))
+        del lines[n_new:]
+        if regions:
+            super().refresh(*regions)
+            self.repainted += len(regions)
+        return len(regions)
 
-    line_api = True
+    def refresh(self, *regions, **kw):
+        self._key = None  # rebuilt on the next paint
+        return super().refresh(*regions, **kw)
+
+    def notify_style_update(self) -> None:
+        self._key = None
+        super().notify_style_update()
 
     def render_line(self, y: int) -> Strip:
-        if not self.line_api:
-            return super().render_line(y)
-        strips = self._strips
-        if strips is None:
-            width = self.size.width
-            base = self.rich_style
-            text = self.build()
-            console = self.app.console
-            strips = [Strip(list(line.render(console, end=""))).crop_extend(0, width, None)
-                      .apply_style(base) for line in text.split("\n", allow_blank=True)]
-            self._blank = Strip.blank(width, base)
-            self._strips = strips
-        if y < len(strips):
-            return strips[y]
+        size = self.size
+        key = self._key
+        if key is None or key[0] != size.width or key[1] != size.height:
+            self._make()
+        lines = self._lines
+        if y < len(lines):
+            return lines[y]
         return self._blank
 
 
 class ModelWidget(LineWidget):
-    """A widget that draws part of the telemetry model; ``sections`` name what it depends on."""
+    """A widget that draws part of the telemetry model; ``sections`` name what it depends on.
+    ``every``/``phase``: the refresh tick looks at it on ticks where ``tick % every == phase``
+    (slow or dense panels below the tick rate, in different ticks)."""
 
     sections: tuple[str, ...] = ()
+    every = 1
+    phase = 0
 
     def __init__(self, model: TelemetryModel, **kw):
         super().__init__(**kw)
@@ -130,45 +220,101 @@ class ModelWidget(LineWidget):
 
 
 # ---------------------------------------------------------------------- attitude
-def horizon(width: int, height: int, roll: float, pitch: float,
-            target: tuple[float, float] | None = None, pitch_full: float = math.pi / 4) -> Text:
+def _prefix_len(pred, n: int) -> int:
+    """Number of leading i in 0..n-1 for which ``pred(i)`` holds, for a predicate that is true
+    then false along i (bisection: O(log n) calls)."""
+    lo, hi = 0, n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if pred(mid):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+def _span(pred, n: int, slope: float) -> tuple[int, int]:
+    """The cells [a, b) of 0..n-1 where ``pred`` holds, for ``pred(i) = f(i) > 0`` with f linear
+    in i with this slope (decreasing: a prefix; increasing: a suffix; flat: all or none)."""
+    if slope == 0.0:
+        return (0, n) if pred(0) else (0, 0)
+    if slope < 0.0:
+        return 0, _prefix_len(pred, n)
+    return _prefix_len(lambda i: not pred(i), n), n
+
+
+def horizon_rows(width: int, height: int, roll: float, pitch: float,
+                 target: tuple[float, float] | None = None,
+                 pitch_full: float = math.pi / 4) -> list[Line]:
     """An artificial horizon ``width`` × ``height`` cells drawn with half blocks ("▀": the top
     pixel in the foreground colour, the bottom one in the background), two pixels per cell, so
     pixels are about square. A pixel at (u right, v up), unit = half the height, is sky when
     ``v cos φ − u sin φ > −θ / pitch_full`` (the horizon rotates against the roll and drops as
-    the nose comes up). The target attitude's horizon is dotted in yellow; the aircraft symbol
-    sits fixed in the middle."""
-    h2 = 2 * height
+    the nose comes up). The target attitude's horizon is dotted in yellow where it passes
+    between a cell's two pixel centres; the aircraft symbol sits fixed in the middle.
+
+    Along a pixel row the sky test is linear in u, so the sky cells form one interval, found by
+    bisection with the per-pixel test itself: a row costs O(log width), not O(width)."""
     c, s = math.cos(roll), math.sin(roll)
     off = -pitch / pitch_full
     if target is not None:
         tc, ts = math.cos(target[0]), math.sin(target[0])
         toff = -target[1] / pitch_full
-    runs = _Runs()
-    add = runs.add
     mid = width // 2
+    half = width / 2
+    rows: list[Line] = []
     for j in range(height):
-        for i in range(width):
-            u = (i - width / 2 + 0.5) / height
-            v_top = (height - 2 * j - 0.5) / height
-            v_bot = (height - 2 * j - 1.5) / height
-            top = SKY if v_top * c - u * s > off else GROUND
-            bot = SKY if v_bot * c - u * s > off else GROUND
-            ch, fg = "▀", top
-            if target is not None:
-                vt = v_top * tc - u * ts - toff
-                vb = v_bot * tc - u * ts - toff
-                if vt > 0 >= vb or vb > 0 >= vt:
-                    ch, fg = "•", "#ffd000"
-            if j == height // 2 and abs(i - mid) <= 4:
-                if i == mid:
+        v_top = (height - 2 * j - 0.5) / height
+        v_bot = (height - 2 * j - 1.5) / height
+
+        def sky_top(i, v=v_top):
+            return v * c - (i - half + 0.5) / height * s > off
+
+        def sky_bot(i, v=v_bot):
+            return v * c - (i - half + 0.5) / height * s > off
+
+        top = _span(sky_top, width, -s)
+        bot = _span(sky_bot, width, -s)
+        dots: tuple[int, int] | set[int] = (0, 0)
+        if target is not None:
+            def above_top(i, v=v_top):
+                return v * tc - (i - half + 0.5) / height * ts - toff > 0
+
+            def above_bot(i, v=v_bot):
+                return v * tc - (i - half + 0.5) / height * ts - toff > 0
+
+            if tc > 0.0:  # vt > vb everywhere: the dots are {vt > 0} minus {vb > 0}
+                a, b = _span(above_top, width, -ts), _span(above_bot, width, -ts)
+                dots = (b[1], a[1]) if ts > 0.0 else (a[0], b[0]) if ts < 0.0 else \
+                    ((0, width) if a[1] > b[1] else (0, 0))
+            else:  # target rolled past 90°: test every cell
+                dots = {i for i in range(width) if above_top(i) != above_bot(i)}
+        cuts = {0, width, *top, *bot}
+        symbol = j == height // 2
+        if isinstance(dots, tuple):
+            cuts.update(dots)
+        else:
+            cuts.update(dots)
+            cuts.update(i + 1 for i in dots)
+        if symbol:
+            cuts.update(range(max(mid - 4, 0), min(mid + 6, width + 1)))
+        cuts = sorted(x for x in cuts if 0 <= x <= width)
+        lines = _Lines()
+        add = lines.add
+        for p, q in zip(cuts, cuts[1:]):
+            fg = SKY if top[0] <= p < top[1] else GROUND
+            bg = SKY if bot[0] <= p < bot[1] else GROUND
+            ch = "▀"
+            if dots[0] <= p < dots[1] if isinstance(dots, tuple) else p in dots:
+                ch, fg = "•", "#ffd000"
+            if symbol and abs(p - mid) <= 4:
+                if p == mid:
                     ch, fg = "◆", "white"
-                elif abs(i - mid) >= 2:
+                elif abs(p - mid) >= 2:
                     ch, fg = "━", "white"
-            add(ch, f"{fg} on {bot}")
-        if j < height - 1:
-            add("\n", "")
-    return runs.done()
+            add(ch * (q - p), f"{fg} on {bg}")
+        rows.append(lines.done()[0])
+    return rows
 
 
 class AttitudePanel(ModelWidget):
@@ -177,14 +323,14 @@ class AttitudePanel(ModelWidget):
     sections = ("attitude", "position", "battery")
     DEFAULT_CSS = "AttitudePanel { height: 13; }"
 
-    def build(self) -> Text:
+    def build(self) -> list[Line]:
         m = self.model
         w = max(self.size.width - 27, 10)
         h = max(self.size.height, 3)
         tgt = None
         if m.target_roll is not None and m.target_pitch is not None:
             tgt = (m.target_roll, m.target_pitch)
-        hz = horizon(w, h, m.roll, m.pitch, tgt)
+        rows = horizon_rows(w, h, m.roll, m.pitch, tgt)
         heading = (m.yaw * DEG) % 360.0
         lines = [
             ("", "    est     tgt"),
@@ -199,20 +345,20 @@ class AttitudePanel(ModelWidget):
             ("", ""),
             ("BATT ", f"{_fmt(m.voltage, '5.2f')} V {_fmt(m.battery_pct, '3.0f')} %"),
         ]
-        out = Text(no_wrap=True, overflow="crop")
-        rows = hz.split("\n")
+        bold = _style("bold")
+        low = _style("bold red")
+        out = []
         for j in range(h):
-            if j < len(rows):
-                out.append_text(rows[j])
+            row = list(rows[j]) if j < len(rows) else []
             label, value = lines[j] if j < len(lines) else ("", "")
-            out.append("  ")
-            out.append(label, style="bold")
-            style = ""
+            row.append(Segment("  "))
+            if label:
+                row.append(Segment(label, bold))
+            style = None
             if label.startswith("BATT") and m.battery_pct is not None and m.battery_pct < 20:
-                style = "bold red"
-            out.append(" " + value, style=style)
-            if j < h - 1:
-                out.append("\n")
+                style = low
+            row.append(Segment(" " + value, style))
+            out.append(row)
         return out
 
 
@@ -220,23 +366,43 @@ def _compass(deg: float) -> str:
     return ("N", "NE", "E", "SE", "S", "SW", "W", "NW")[int((deg + 22.5) // 45) % 8]
 
 
-class StateBanner(ModelWidget):
+class StateBanner(Widget):
     """ARMED / DISARMED and the mode, large and coloured (CSS classes ``armed``/``disarmed``,
-    ``estop`` while an emergency stop is pending)."""
+    ``estop`` while an emergency stop is pending). Rarely redrawn, so it uses Textual's
+    ``render()`` (for content-align); ``update()`` repaints it when the state section or the
+    emergency-stop flag changed."""
 
     sections = ("state",)
-    line_api = False  # rarely redrawn; needs content-align
+    every = 1
+    phase = 0
     DEFAULT_CSS = "StateBanner { height: 5; content-align: center middle; text-style: bold; }"
 
     def __init__(self, model: TelemetryModel, **kw):
-        super().__init__(model, **kw)
+        super().__init__(**kw)
+        self.model = model
         self.estop = False
+        self._seen: tuple = ()
 
-    def build(self) -> Text:
+    def dirty(self) -> bool:
+        now = (self.model.rev["state"], self.estop)
+        if now != self._seen:
+            self._seen = now
+            return True
+        return False
+
+    def update(self) -> int:
         m = self.model
         self.set_class(m.armed, "armed")
         self.set_class(not m.armed, "disarmed")
         self.set_class(self.estop, "estop")
+        self.refresh()
+        return self.size.height
+
+    def on_mount(self) -> None:
+        self.update()
+
+    def render(self) -> Text:
+        m = self.model
         word = "A R M E D" if m.armed else "D I S A R M E D"
         t = Text(justify="center")
         t.append(word + "\n", style="bold")
@@ -268,6 +434,8 @@ class TiltPad(LineWidget):
         self.pilot = pilot
         self._seen: tuple = ()
         self.board_warning = False
+        self._bg: list[list[tuple[str, str]]] = []
+        self._bg_key: tuple | None = None
 
     def dirty(self) -> bool:
         p = self.pilot
@@ -283,56 +451,67 @@ class TiltPad(LineWidget):
         rx = ry * 2.0  # cells are about twice as tall as wide
         return h, int(2 * rx + 1), rx, ry
 
-    def build(self) -> Text:
+    def _background(self, h: int, w: int, rx: float, ry: float) -> list[list[tuple[str, str]]]:
+        """The rim (full stick), the max-tilt circle and the centre mark, as (char, style)
+        cells; cached per size and max tilt."""
+        key = (h, w, self.pilot.config.max_tilt)
+        if self._bg_key != key:
+            cx, cy = rx, ry
+            grid = []
+            for j in range(h):
+                row = []
+                for i in range(w):
+                    r = math.hypot((i - cx) / rx, (j - cy) / ry)
+                    if abs(r - 1.0) < 0.5 / ry:
+                        row.append(("·", "#5f87af"))
+                    elif abs(r - key[2]) < 0.5 / ry:
+                        row.append(("·", "#444444"))
+                    elif i == int(cx) and j == int(cy):
+                        row.append(("+", "#5f87af"))
+                    else:
+                        row.append((" ", ""))
+                grid.append(row)
+            self._bg, self._bg_key = grid, key
+        return self._bg
+
+    def build(self) -> list[Line]:
         p = self.pilot
         h, w, rx, ry = self._geometry()
         cx, cy = rx, ry
         x, y = p.tilt
-        dot_i = int(round(cx + y * rx))
-        dot_j = int(round(cy - x * ry))
-        tgt_i = int(round(cx + p.target_y * rx))
-        tgt_j = int(round(cy - p.target_x * ry))
+        dot = (int(round(cy - x * ry)), int(round(cx + y * rx)))
+        tgt = (int(round(cy - p.target_x * ry)), int(round(cx + p.target_y * rx)))
         mx, my, mz, mr = p.manual_control()
-        runs = _Runs()
-        add = runs.add
+        bg = self._background(h, w, rx, ry)
+        lines = _Lines()
+        add = lines.add
         zrows = int(round(p.z * (h - 1)))
         for j in range(h):
-            for i in range(w):
-                du, dv = (i - cx) / rx, (j - cy) / ry
-                r = math.hypot(du, dv)
-                if i == dot_i and j == dot_j:
-                    add("●", "bold #00ff66")
-                elif i == tgt_i and j == tgt_j:
-                    add("○", "#888888")
-                elif abs(r - 1.0) < 0.5 / ry:
-                    add("·", "#5f87af")
-                elif abs(r - p.config.max_tilt) < 0.5 / ry:
-                    add("·", "#444444")
-                elif i == int(cx) and j == int(cy):
-                    add("+", "#5f87af")
-                else:
-                    add(" ", "")
+            row = bg[j]
+            if j == dot[0] or j == tgt[0]:
+                row = list(row)
+                if j == tgt[0] and 0 <= tgt[1] < w:
+                    row[tgt[1]] = ("○", "#888888")
+                if j == dot[0] and 0 <= dot[1] < w:
+                    row[dot[1]] = ("●", "bold #00ff66")
+            for ch, spec in row:
+                add(ch, spec)
             # thrust bar on the right, bottom up
             filled = (h - 1 - j) < zrows
             add("  ", "")
             add("█" if filled else "░", "#ffaf00" if filled else "#444444")
-            if j < h - 1:
-                add("\n", "")
-        out = runs.done()
-        out.append("\n")
-        yaw_w = w
-        pos = int(round((p.r + 1.0) / 2.0 * (yaw_w - 1)))
-        bar = ["─"] * yaw_w
-        bar[yaw_w // 2] = "┼"
+            lines.newline()
+        pos = int(round((p.r + 1.0) / 2.0 * (w - 1)))
+        bar = ["─"] * w
+        bar[w // 2] = "┼"
         bar[pos] = "▲"
-        out.append("".join(bar), style="#af87ff")
-        out.append("\n")
-        label = f"x{mx:+5d} y{my:+5d} z{mz:4d} r{mr:+5d}"
+        add("".join(bar), "#af87ff")
+        lines.newline()
         if self.board_warning:
-            out.append("BOARD LOST — centred", style="bold red")
+            add("BOARD LOST — centred", "bold red")
         else:
-            out.append(label)
-        return out
+            add(f"x{mx:+5d} y{my:+5d} z{mz:4d} r{mr:+5d}")
+        return lines.done()
 
     def _to_tilt(self, ex: int, ey: int) -> tuple[float, float]:
         _, _, rx, ry = self._geometry()
@@ -360,65 +539,80 @@ class MotorBars(ModelWidget):
     """Motor outputs 0..1 as bars (tilt servos −1..1 after the rotors on a tri-rotor)."""
 
     sections = ("motors",)
+    every, phase = 5, 1  # the companion reports them at a few Hz
 
-    def build(self) -> Text:
+    def build(self) -> list[Line]:
         m = self.model.motors
-        out = Text(no_wrap=True, overflow="crop")
+        lines = _Lines()
         if not m:
-            out.append("no motor outputs", style="dim")
-            return out
+            lines.add("no motor outputs", "dim")
+            return lines.done()
         w = max(self.size.width - 12, 4)
         for k, v in enumerate(m):
             n = int(round(min(max(v, 0.0), 1.0) * w))
-            style = "#00d75f" if v < 0.85 else "#ff5f00"
-            out.append(f"M{k + 1} ")
-            out.append("█" * n, style=style)
-            out.append("░" * (w - n), style="#3a3a3a")
-            out.append(f" {v * 100:4.0f}%")
+            lines.add(f"M{k + 1} ")
+            lines.add("█" * n, "#00d75f" if v < 0.85 else "#ff5f00")
+            lines.add("░" * (w - n), "#3a3a3a")
+            lines.add(f" {v * 100:4.0f}%", "")
             if k < len(m) - 1:
-                out.append("\n")
-        return out
+                lines.newline()
+        return lines.done()
 
 
 class LinkPanel(ModelWidget):
     """Link health: RTT, loss, rates, bytes/s, signing, the companion's loop time; CSS classes
-    ``amber``/``red``, and "LINK LOST" after 1 s of silence."""
+    ``amber``/``red``, and "LINK LOST" after 1 s of silence. Time-dependent (silence), so the
+    tick updates it at a fixed rate (``every``) whether or not a report arrived."""
 
     sections = ("link", "values")
+    every, phase = 5, 0  # its figures are window averages: 5 Hz is plenty
 
     def __init__(self, model: TelemetryModel, clock, **kw):
         super().__init__(model, **kw)
         self.clock = clock
         self.level = "ok"
+        self._health = None
 
-    def dirty(self) -> bool:  # time-dependent: always redraw when asked
+    def dirty(self) -> bool:
         return True
 
-    def build(self) -> Text:
-        h = self.model.link(self.clock())
-        self.level = h.level
-        self.set_class(h.level == "amber", "amber")
-        self.set_class(h.level == "red", "red")
-        out = Text(no_wrap=True, overflow="crop")
+    def update(self) -> int:
+        h = self._health = self.model.link(self.clock())
+        if h.level != self.level:
+            self.level = h.level
+            self.set_class(h.level == "amber", "amber")
+            self.set_class(h.level == "red", "red")
+        return super().update()
+
+    def build(self) -> list[Line]:
+        h = self._health or self.model.link(self.clock())
+        lines = _Lines()
+        add, nl = lines.add, lines.newline
         if h.lost:
-            out.append("LINK LOST", style="bold white on red")
-            out.append(f"  silent {h.silence_s:.1f} s\n" if math.isfinite(h.silence_s)
-                       else "  nothing heard\n")
+            add("LINK LOST", "bold white on red")
+            add(f"  silent {h.silence_s:.1f} s" if math.isfinite(h.silence_s)
+                else "  nothing heard", "")
         else:
-            out.append("link ", style="bold")
-            out.append(h.level.upper(), style={"ok": "bold green", "amber": "bold #ffaf00",
-                                                "red": "bold red"}[h.level])
-            out.append("\n")
+            add("link ", "bold")
+            add(h.level.upper(), {"ok": "bold green", "amber": "bold #ffaf00",
+                                  "red": "bold red"}[h.level])
+        nl()
         rtt = "—" if h.rtt_s is None else f"{h.rtt_s * 1000:.1f} ms"
-        out.append(f"RTT {rtt}   loss {h.loss_pct:.1f} %\n")
-        out.append(f"{h.bytes_per_s / 1000:.1f} kB/s  {'signed' if h.signed else 'unsigned'}\n")
+        add(f"RTT {rtt}   loss {h.loss_pct:.1f} %", "")
+        nl()
+        add(f"{h.bytes_per_s / 1000:.1f} kB/s  {'signed' if h.signed else 'unsigned'}", "")
+        if h.signature_errors:
+            add(f"  {h.signature_errors} bad sig", "bold #ffaf00")
+        nl()
         vals = self.model.values
         for key in ("loop_ms", "loop", "latency_ms", "latency"):
             if key in vals:
-                out.append(f"{key} {vals[key]:.2f}\n")
+                add(f"{key} {vals[key]:.2f}", "")
+                nl()
         for name, hz in sorted(h.rates_hz.items(), key=lambda kv: -kv[1])[:8]:
-            out.append(f"{name[:17]:<17} {hz:5.1f} Hz\n", style="dim")
-        return out
+            add(f"{name[:17]:<17} {hz:5.1f} Hz", "dim")
+            nl()
+        return lines.done()
 
 
 # ---------------------------------------------------------------------- plots
@@ -426,10 +620,10 @@ _BRAILLE = ((0x01, 0x08), (0x02, 0x10), (0x04, 0x20), (0x40, 0x80))
 
 
 def braille_plot(series: Iterable[tuple[Iterable[tuple[float, float]], str]], t_end: float,
-                 window_s: float, width: int, height: int, lo: float, hi: float) -> Text:
+                 window_s: float, width: int, height: int, lo: float, hi: float) -> list[Line]:
     """Plot (t, value) series into ``width`` × ``height`` braille cells (2 × 4 dots each) over
-    ``[t_end − window_s, t_end]`` and ``[lo, hi]``. A cell takes the colour of the first series
-    that put a dot in it, so list the estimate first."""
+    ``[t_end − window_s, t_end]`` and ``[lo, hi]``; returns the rows. A cell takes the colour of
+    the first series that put a dot in it, so list the estimate first."""
     pw, ph = 2 * width, 4 * height
     bits = [0] * (width * height)
     colour: list[str | None] = [None] * (width * height)
@@ -454,36 +648,38 @@ def braille_plot(series: Iterable[tuple[Iterable[tuple[float, float]], str]], t_
                 if colour[c] is None:
                     colour[c] = style
             prev = (px, py)
-    runs = _Runs()
-    add = runs.add
+    lines = _Lines()
+    add = lines.add
     for j in range(height):
         row = j * width
         for i in range(width):
             add(chr(0x2800 + bits[row + i]), colour[row + i] or "")
         if j < height - 1:
-            add("\n", "")
-    return runs.done()
+            lines.newline()
+    return lines.done()
 
 
 class PlotPanel(ModelWidget):
-    """Live plots of roll, pitch (°) and altitude (m), estimate (cyan) against target (yellow)."""
+    """Live plots of roll, pitch (°) and altitude (m), estimate (cyan) against target (yellow),
+    redrawn at a few Hz (``every``): a pixel column is 0.18 s of a 20 s window."""
 
     sections = ("plots",)
+    every, phase = 6, 2
 
     def __init__(self, model: TelemetryModel, window_s: float = 20.0, **kw):
         super().__init__(model, **kw)
         self.window_s = window_s
 
-    def build(self) -> Text:
+    def build(self) -> list[Line]:
         m = self.model
         rows = max(self.size.height // 3 - 1, 1)
         w = max(self.size.width, 8)
         t_end = max((r[-1][0] for r in m.plots.values() if r), default=0.0)
-        out = Text(no_wrap=True, overflow="crop")
-        for k, (name, est, tgt, scale, unit) in enumerate((
+        out: list[Line] = []
+        for name, est, tgt, scale, unit in (
                 ("roll", "roll", "roll_target", DEG, "°"),
                 ("pitch", "pitch", "pitch_target", DEG, "°"),
-                ("alt", "alt", "alt_target", 1.0, "m"))):
+                ("alt", "alt", "alt_target", 1.0, "m")):
             e = [(t, v * scale) for t, v in m.plots[est]]
             g = [(t, v * scale) for t, v in m.plots[tgt]]
             vals = [v for _, v in e] + [v for _, v in g]
@@ -496,16 +692,15 @@ class PlotPanel(ModelWidget):
                 pad = max((hi - lo) * 0.1, 0.5)
                 lo, hi = lo - pad, hi + pad
             cur = e[-1][1] if e else None
-            out.append(f"{name:<5}", style="bold")
-            out.append(f" {_fmt(cur, '+.1f')}{unit}", style="#00d7ff")
+            head = _Lines()
+            head.add(f"{name:<5}", "bold")
+            head.add(f" {_fmt(cur, '+.1f')}{unit}", "#00d7ff")
             if g:
-                out.append(f"  tgt {g[-1][1]:+.1f}{unit}", style="#ffd000")
-            out.append(f"   [{lo:+.0f} … {hi:+.0f}]\n", style="dim")
-            plot = braille_plot([(e, "#00d7ff"), (g, "#ffd000")], t_end, self.window_s, w, rows,
-                                lo, hi)
-            out.append_text(plot)
-            if k < 2:
-                out.append("\n")
+                head.add(f"  tgt {g[-1][1]:+.1f}{unit}", "#ffd000")
+            head.add(f"   [{lo:+.0f} … {hi:+.0f}]", "dim")
+            out.extend(head.done())
+            out.extend(braille_plot([(e, "#00d7ff"), (g, "#ffd000")], t_end, self.window_s, w,
+                                    rows, lo, hi))
         return out
 
 
@@ -514,14 +709,16 @@ class MessageLog(ModelWidget):
 
     sections = ("log",)
 
-    def build(self) -> Text:
-        out = Text(no_wrap=True, overflow="ellipsis")
+    def build(self) -> list[Line]:
+        lines = _Lines()
         n = max(self.size.height, 1)
+        w = max(self.size.width, 2)
         for k, e in enumerate(list(self.model.log)[:n]):
             style = "bold red" if e.severity <= 3 else "#ffaf00" if e.severity == 4 else ""
-            out.append(e.text, style=style)
+            text = e.text if len(e.text) <= w else e.text[:w - 1] + "…"
+            lines.add(text, style)
             if k < n - 1:
-                out.append("\n")
+                lines.newline()
         if not self.model.log:
-            out.append("no messages", style="dim")
-        return out
+            lines.add("no messages", "dim")
+        return lines.done()

@@ -251,7 +251,7 @@ async def test_link_lost_after_one_second_of_silence(peer):
     async with app.run_test(size=SIZE) as pilot:
         await until(pilot, lambda: bool(peer.conn.clients), peer)
         peer.conn.mav.heartbeat_send(2, 12, 0, 1, 4)
-        await until(pilot, lambda: app.telemetry.stats.total >= 1, peer)
+        await until(pilot, lambda: app.telemetry.received >= 1, peer)
         await until(pilot, lambda: "link OK" in screen_text(app))
         clock.advance(0.9)
         await until(pilot, lambda: "link AMBER" in screen_text(app))
@@ -264,15 +264,14 @@ async def test_link_lost_after_one_second_of_silence(peer):
 async def test_pilot_board_over_a_pty_points_the_command_east(peer):
     master, slave = os.openpty()
     path = os.ttyname(slave)
-    board_conn = mavutil.mavlink_connection(path, baud=57600, source_system=255,
-                                            source_component=190)
 
     class _Out:
         def write(self, buf):
             os.write(master, buf)
 
     board_tx = mavlink.MAVLink(_Out(), srcSystem=1, srcComponent=1)
-    worker = LinkWorker(f"udpout:127.0.0.1:{peer.port}", pilot_board=board_conn, rate_hz=50.0)
+    worker = LinkWorker(f"udpout:127.0.0.1:{peer.port}", pilot_board=f"{path},57600",
+                        rate_hz=50.0)
     board = PilotBoard(full_scale_deg=30.0, timeout_s=0.5)
     app = GcsApp(worker=worker, pilot=PilotInput(PilotConfig(max_tilt=1.0)), board=board)
     expect_y = round(1000 * math.sin(math.radians(10)) / math.sin(math.radians(30)))
@@ -291,3 +290,89 @@ async def test_pilot_board_over_a_pty_points_the_command_east(peer):
     finally:
         os.close(master)
         os.close(slave)
+
+
+def _scripted(clock):
+    """An app with no link: the test feeds the model and calls tick() itself."""
+    from gcs_helpers import Feed
+
+    from gcs.telemetry import TelemetryModel
+
+    tm = TelemetryModel()
+    app = GcsApp(telemetry=tm, clock=clock, refresh_hz=1.0)  # its own timer stays out of the way
+    return app, tm, Feed()
+
+
+@pytest.mark.parametrize("mode,name", [(0, "DISARMED"), (1, "ATTITUDE"), (2, "ALT_HOLD"),
+                                       (3, "VELOCITY"), (4, "POSITION"), (5, "TAKEOFF"),
+                                       (6, "LAND")])
+async def test_banner_follows_the_companions_mode(mode, name):
+    clock = ManualClock()
+    app, tm, feed = _scripted(clock)
+    async with app.run_test(size=SIZE) as pilot:
+        tm.update(feed.make("heartbeat", 2, 12, 1, 3 if mode == 2 else 0, 4), clock())
+        app.tick()
+        await pilot.pause()
+        armed = 128 if mode else 0
+        tm.update(feed.make("heartbeat", 2, 12, 1 | armed, mode, 4), clock())
+        app.tick()
+        await pilot.pause()
+        banner = app.screen.query_one("#state")
+        text = screen_text(app)
+        assert name in text
+        assert banner.has_class("armed") == bool(mode)
+        assert ("D I S A R M E D" in text) == (not mode)
+
+
+async def test_only_changed_rows_are_repainted():
+    clock = ManualClock()
+    app, tm, feed = _scripted(clock)
+    async with app.run_test(size=SIZE) as pilot:
+        tm.update(feed.make("local_position_ned", 0, 0, 0, -1.0, 0, 0, 0), clock())
+        for _ in range(30):  # every panel has had its turn
+            app.tick()
+        await pilot.pause()
+        attitude = app.screen.query_one("#attitude")
+        before, total = attitude.repainted, app.rows_repainted
+        for _ in range(30):  # nothing changed: nothing is repainted
+            app.tick()
+        assert app.rows_repainted == total
+        tm.update(feed.make("local_position_ned", 0, 0, 0, -1.5, 0, 0, 0), clock())
+        app.tick()
+        # the altitude figure changed: one row of the attitude panel, not the horizon
+        assert attitude.repainted - before == 1
+        await pilot.pause()
+        assert "ALT     1.50 m" in screen_text(app)
+
+
+async def test_signed_link_and_tlog(tmp_path):
+    from mavhil.link import Signing, open_link
+
+    key = tmp_path / "key"
+    signing = Signing.from_key_file(key)  # creates it, as the companion does
+    tlog = tmp_path / "gcs.tlog"
+    vehicle = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1,
+                        signing=Signing.from_key_file(key, create=False), timesync_period_s=None)
+    try:
+        worker = LinkWorker(f"udpout:127.0.0.1:{vehicle.local_address[1]}", signing=str(key),
+                            tlog=str(tlog))
+        assert worker.signing.key == signing.key
+        app = GcsApp(worker=worker)
+        got: list = []
+
+        def serve() -> bool:
+            for m in vehicle.recv(0.0):
+                got.append(m)
+                if m._type == "HEARTBEAT":
+                    vehicle.mav.heartbeat_send(2, 12, 1, 1, 4)
+            return any(m._type == "MANUAL_CONTROL" for m in got) and \
+                "signed" in screen_text(app) and "unsigned" not in screen_text(app)
+
+        async with app.run_test(size=SIZE) as pilot:
+            await until(pilot, serve, loops=400)
+            assert all(getattr(m, "_signed", False) for m in got)
+            assert vehicle.stats.signature_errors == 0
+            assert app.telemetry.mode == "ATTITUDE"
+    finally:
+        vehicle.close()
+    assert tlog.stat().st_size > 0

@@ -8,8 +8,12 @@ from gcs_helpers import Feed, ManualClock
 
 from gcs.app import GcsApp
 from gcs.pilot import PilotInput
-from gcs.telemetry import TelemetryModel
+from gcs.telemetry import LinkReport, TelemetryModel
 from mavhil.geometry import euler_to_quat
+
+
+RATES = {"ATTITUDE": 50.0, "ATTITUDE_TARGET": 50.0, "LOCAL_POSITION_NED": 50.0, "HEARTBEAT": 1.0,
+         "SYS_STATUS": 1.0, "SERVO_OUTPUT_RAW": 1.0, "NAMED_VALUE_FLOAT": 1.0}
 
 
 def scripted_app() -> GcsApp:
@@ -28,7 +32,10 @@ def scripted_app() -> GcsApp:
             tm.update(f.make("sys_status", 0, 0, 0, 0, 15800, 1420, 81, 0, 0, 0, 0, 0, 0), t)
             tm.update(f.make("servo_output_raw", 0, 0, 1540, 1580, 1520, 1560, 0, 0, 0, 0), t)
             tm.update(f.make("named_value_float", 0, b"loop_ms", 3.4), t)
-            tm.update(f.make("timesync", 1, int((t - 0.0042) * 1e9)), t)
+        if i % 10 == 0:  # the link layer's 5 Hz reports: 1 packet in 100 lost, 4.2 ms RTT
+            n = 3 * i + 5 * (i // 50)
+            tm.update_link(LinkReport(packets_in=n, bytes_in=41 * n, received=n, lost=n // 100,
+                                      rx_rates=RATES, rtt_s=0.0042, rtt_min_s=0.0038), t)
     tm.update(f.make("statustext", 6, b"companion: estimator ok"), 19.95)
     tm.update(f.make("command_ack", 400, 0), 19.96)
     tm.update(f.make("statustext", 4, b"battery 81 %"), 19.97)

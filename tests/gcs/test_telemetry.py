@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from gcs.telemetry import TelemetryModel
+from gcs.telemetry import LinkReport, TelemetryModel
+from mavhil.link import Codec, LinkStats
 from mavhil.geometry import euler_to_quat
 
 
@@ -79,42 +80,50 @@ def test_params_echo_accepted_and_refused(feed):
     assert p.refused and not p.accepted and p.refused_value == 99.0 and p.value == pytest.approx(0.2)
 
 
-def test_loss_from_sequence_gaps_rates_and_bytes(feed):
+class _Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_loss_rates_and_bytes_from_the_link_layer_over_the_window():
+    """A vehicle codec encodes 50 Hz ATTITUDE, every 5th packet lost on the way; the console's
+    codec (socket-free mavhil.link.Codec) decodes the rest; 5 Hz reports of its LinkStats
+    feed the model. After a 20 % loss burst and then a clean 2.5 s, the window forgets it."""
+    clock = _Clock()
+    tx = Codec(1, 1)
+    rx = Codec(255, 190, stats=LinkStats(clock=clock, window_s=2.0), clock=clock)
     m = TelemetryModel(stats_window_s=2.0)
-    t = 0.0
-    n_sent = n_drop = 0
-    size = len(feed.make("attitude", 0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1).get_msgbuf())
-    m = TelemetryModel(stats_window_s=2.0)
-    for i in range(100):  # 50 Hz for 2 s, every 5th dropped: 20 % loss
-        t = i * 0.02
-        if i % 5 == 4:
-            feed.drop("attitude", 0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1)
-            n_drop += 1
-        else:
-            m.update(feed.make("attitude", 0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1), t)
-            n_sent += 1
-    h = m.link(t)
-    # the first message has no predecessor; the last one dropped is not yet seen as a gap
-    assert h.loss_pct == pytest.approx(100 * 19 / (19 + 80), abs=0.5)
-    assert h.rates_hz["ATTITUDE"] == pytest.approx(80 / 1.98, rel=0.02)
-    assert h.bytes_per_s == pytest.approx(80 * size / 1.98, rel=0.02)
-    assert h.level == "amber"
+    size = len(tx.encode(tx.mav.attitude_encode(0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1)))
+    for i in range(1, 201):  # 4 s at 50 Hz, lossy for the first 1.5 s
+        clock.t = i * 0.02
+        buf = tx.encode(tx.mav.attitude_encode(i, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1))
+        if not (i % 5 == 0 and i <= 75):
+            for msg in rx.decode(buf):
+                m.update(msg, clock.t)
+        if i % 10 == 0:
+            m.update_link(LinkReport.from_stats(rx.stats), clock.t)
+        if i == 100:  # t = 2 s: the window's base is the report at 0.2 s (8 in, 1 gap seen)
+            h = m.link(clock.t)  # since then: 85 − 8 received, 15 − 1 gaps
+            assert h.loss_pct == pytest.approx(100 * 14 / (14 + 77))
+            assert h.level == "amber"
+    h = m.link(clock.t)
+    assert h.loss_pct == 0.0 and h.level == "ok"
+    assert h.rates_hz["ATTITUDE"] == pytest.approx(50.0, rel=0.02)
+    assert h.bytes_per_s == pytest.approx(50 * size, rel=0.02)
+    assert h.received == 200 - 15 and h.rtt_s is None
 
 
-def test_sequence_wraps_without_loss(feed):
+def test_rtt_from_the_link_report():
     m = TelemetryModel()
-    for i in range(600):
-        m.update(feed.make("attitude", 0, 0, 0, 0, 0, 0, 0), i * 0.001)
-    assert m.link(0.6).loss_pct == 0.0
-
-
-def test_rtt_from_timesync_answer(feed):
-    m = TelemetryModel()
-    m.update(feed.make("timesync", 123, int(10.000 * 1e9)), 10.042)
-    assert m.rtt_s == pytest.approx(0.042, abs=1e-6)
-    # a request from the vehicle (tc1 = 0) is not an answer
-    m.update(feed.make("timesync", 0, int(5e9)), 10.1)
-    assert m.rtt_s == pytest.approx(0.042, abs=1e-6)
+    stats = LinkStats(clock=lambda: 0.0)
+    assert LinkReport.from_stats(stats).rtt_s is None  # no TIMESYNC answer yet
+    stats.rtt_s, stats.rtt_min_s, stats.timesync_samples = 0.042, 0.040, 3
+    m.update_link(LinkReport.from_stats(stats, signing=True), 10.0)
+    assert m.rtt_s == pytest.approx(0.042) and m.link(10.0).rtt_s == pytest.approx(0.042)
+    assert m.report.signing and m.report.rtt_min_s == pytest.approx(0.040)
 
 
 def test_link_levels_and_lost_after_one_second(feed):
@@ -128,8 +137,12 @@ def test_link_levels_and_lost_after_one_second(feed):
     assert not m.link(t + 0.99).lost
     h = m.link(t + 1.01)
     assert h.lost and h.level == "red"
-    m.update(feed.make("timesync", 1, int((t + 1.0) * 1e9)), t + 1.6)  # 0.6 s RTT
+    m.update(feed.make("heartbeat", 2, 12, 0, 1, 4), t + 1.6)
+    assert m.link(t + 1.6).level == "ok"
+    m.update_link(LinkReport(rtt_s=0.6), t + 1.6)  # 0.6 s RTT
     assert m.link(t + 1.6).level == "red"
+    m.update_link(LinkReport(rtt_s=0.2), t + 1.6)
+    assert m.link(t + 1.6).level == "amber"
 
 
 def test_plot_ring_buffers_keep_the_window(feed):
@@ -146,7 +159,7 @@ def test_revisions_bump_only_changed_sections(feed):
     before = dict(m.rev)
     m.update(feed.make("local_position_ned", 0, 0, 0, -1, 0, 0, 0), 0.0)
     changed = {k for k in m.rev if m.rev[k] != before[k]}
-    assert changed == {"position", "plots", "link"}
+    assert changed == {"position", "plots"}
 
 
 def test_other_systems_do_not_change_the_vehicle_state():
@@ -155,4 +168,4 @@ def test_other_systems_do_not_change_the_vehicle_state():
     m = TelemetryModel()
     other = Feed(sysid=42)
     m.update(other.make("heartbeat", 2, 12, 128, 1, 4), 0.0)
-    assert not m.armed and m.stats.total == 1
+    assert not m.armed and m.received == 1

@@ -22,6 +22,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "companion": ("companion.cli", "the brain: estimation, control, allocation, modes, failsafes"),
     "gcs": ("gcs.cli", "the pilot console (Textual): fly by tilt, telemetry, parameters"),
     "fly": ("mavhil.flights.fly_cli", "a scripted, deterministic flight scored against its criteria"),
+    "latency": ("mavhil.flights.latency_cli", "sweep a radio impairment: where the loop degrades"),
     "airframes": ("mavhil.airframes_cli", "list the bundled airframes and their key figures"),
 }
 

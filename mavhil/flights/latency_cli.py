@@ -1,0 +1,145 @@
+"""``mavhil latency SCENARIO --sweep latency-ms=0:200:20``: how the loop degrades as the radio
+gets worse.
+
+Flies SCENARIO (a TOML file or a bundled name; default ``latency-hover``) once per value of one
+vehicle-link impairment — ``latency-ms``, ``jitter-ms``, ``loss``, ``burst-ms``, ``baud`` (grid
+``START:STOP:STEP`` or a list ``V1,V2,…``) — with the companion's delay compensation on, off or
+both, in lockstep over loopback UDP (``--in-process``: without sockets), and prints a table of
+max tilt, attitude RMS error, settling time, last-segment RMS, crash, measured loop latency
+and frames lost against the swept value, each flight's verdict (ok / degraded / unstable:
+mavhil/flights/latency.py defines them) and where the loop degrades and goes unstable.
+``--json`` prints one JSON object instead; ``--plot out.png`` draws the metrics (matplotlib).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+__all__ = ["add_arguments", "run", "plot"]
+
+COMPENSATION = {"on": (True,), "off": (False,), "both": (True, False)}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", default="latency-hover", metavar="SCENARIO",
+                   help="scenario TOML file or bundled name")
+    p.add_argument("--sweep", required=True, metavar="NAME=GRID",
+                   help="the impairment and its values: latency-ms=0:200:20, jitter-ms=…, "
+                        "loss=0:0.4:0.05, burst-ms=…, baud=9600,19200,57600,115200")
+    p.add_argument("--compensation", choices=tuple(COMPENSATION), default="both",
+                   help="the companion's delay compensation")
+    p.add_argument("--direction", choices=("both", "up", "down"), default="both",
+                   help="which way the impairment applies (both = each way)")
+    p.add_argument("--with", dest="fixed", action="append", default=[], metavar="NAME=VALUE",
+                   help="a fixed impairment under the sweep, e.g. --with loss=0.2 for a "
+                        "burst-ms sweep (repeatable)")
+    p.add_argument("--unstable-rms", type=float, default=5.0, metavar="DEG",
+                   help="last-segment tilt RMS error above which a flight is unstable")
+    p.add_argument("--json", action="store_true", help="print the sweep as one JSON object")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="draw the metrics against the swept value (matplotlib)")
+    p.add_argument("--in-process", action="store_true",
+                   help="no sockets: plant, companion and ground station in one thread")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mavhil.flights.latency import (Thresholds, parse_setting, parse_sweep, run_sweep,
+                                        sweep_table, to_json)
+    from mavhil.flights.scenario import load_scenario
+
+    sweep = parse_sweep(args.sweep)
+    fixed = tuple(parse_setting(x) for x in args.fixed)
+    if any(p.name == sweep.parameter.name for p, _ in fixed):
+        print(f"mavhil latency: --with {sweep.parameter.name} conflicts with the sweep",
+              file=sys.stderr)
+        return 2
+    if not args.unstable_rms > 0:
+        print("mavhil latency: --unstable-rms must be > 0", file=sys.stderr)
+        return 2
+    if args.plot:
+        _matplotlib()  # fail before flying, not after
+    sc = load_scenario(args.scenario)
+    comp = COMPENSATION[args.compensation]
+    total = len(sweep.values) * len(comp)
+    done = [0]
+    show = sys.stderr.isatty()
+
+    def on_point(pt) -> None:
+        done[0] += 1
+        if show:
+            sys.stderr.write(f"\rlatency {sc.name}: {done[0]}/{total} flights "
+                             f"({sweep.parameter.name}={pt.value:g}, "
+                             f"compensation {'on' if pt.compensation else 'off'}: "
+                             f"{pt.verdict})\033[K")
+            sys.stderr.flush()
+
+    result = run_sweep(sc, sweep, compensation=comp, direction=args.direction, fixed=fixed,
+                       thresholds=Thresholds(unstable_rms_deg=args.unstable_rms),
+                       in_process=args.in_process, on_point=on_point)
+    if show:
+        sys.stderr.write("\n")
+    if args.json:
+        print(json.dumps(to_json(result)))
+    else:
+        print(sweep_table(result))
+    if args.plot:
+        plot(result, args.plot)
+        if not args.json:
+            print(f"plot written to {args.plot}")
+    return 0
+
+
+def _matplotlib():
+    try:
+        import matplotlib
+    except ImportError:
+        raise SystemExit("mavhil latency --plot needs matplotlib: pip install 'mavhil[plot]'") \
+            from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot(result, path: str) -> None:
+    """Max tilt, attitude RMS, last-segment RMS and settling time, and the measured loop
+    latency, against the swept value; one line per compensation setting, unstable points
+    crossed, degraded ones circled."""
+    import math
+
+    plt = _matplotlib()
+    p = result.sweep.parameter
+    panels = [("max_tilt_deg", "max tilt (deg)"), ("attitude_rms_deg", "attitude RMS error (deg)"),
+              ("last_rms_deg", "last-segment tilt RMS (deg)"), ("settle_s", "settling time (s)"),
+              ("latency_ms_p50", "loop latency median (ms)"), ("frames_lost", "frames lost")]
+    fig, axes = plt.subplots(3, 2, figsize=(11, 10))
+    for ax, (key, title) in zip(axes.flat, panels):
+        for comp in (True, False):
+            pts = result.series(comp)
+            if not pts:
+                continue
+            pts = sorted(pts, key=lambda pt: pt.value)
+            xs = [pt.value for pt in pts]
+            ys = [pt.metrics.get(key, math.nan) for pt in pts]
+            ys = [math.nan if y is None else float(y) for y in ys]
+            label = f"compensation {'on' if comp else 'off'}"
+            line, = ax.plot(xs, ys, "o-" if comp else "s--", label=label, ms=4)
+            for x, y, pt in zip(xs, ys, pts):
+                if pt.verdict in ("unstable", "error") and math.isfinite(y):
+                    ax.plot([x], [y], "x", color="red", ms=10, mew=2)
+                elif pt.verdict == "degraded" and math.isfinite(y):
+                    ax.plot([x], [y], "o", mfc="none", color="orange", ms=10, mew=1.5)
+        if key == "last_rms_deg":
+            ax.axhline(result.thresholds.unstable_rms_deg, color="red", lw=0.8, ls=":",
+                       label="unstable threshold")
+        ax.set(title=title, xlabel=f"{p.name} ({p.unit})" if p.unit else p.name)
+        if p.name == "baud":
+            ax.set_xscale("symlog", linthresh=1000)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{result.scenario.name}: {p.name} sweep ({result.direction}; red × unstable, "
+                 f"orange ○ degraded)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

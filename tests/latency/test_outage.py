@@ -1,0 +1,118 @@
+"""A 1.5 s outage triggers the failsafes the contract promises (../shared/DESIGN.md, companion/
+modes.py, sitl/endpoint.py), over loopback UDP in lockstep:
+
+- the vehicle link (the radio), both directions dead over [2.0, 3.5) s: the companion, with no
+  sensor frame for ``vehicle_timeout_s`` (0.5 s), reports "Vehicle link lost" and stops
+  commanding; the plant, with no setpoint for ``command_timeout_s`` (0.5 s), cuts the motors;
+  when the link is back, the companion says so and commands again, and the plant's motors are
+  live;
+- the GCS link, silent over [2.0, 3.5) s: after ``gcs_timeout_s`` (1.0 s) the companion
+  reports "GCS link lost", zeroes the pilot's input (level) and holds altitude in ALT_HOLD;
+  when the ground station talks again, "GCS link back".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mavhil.flights.run import run_scenario
+from mavhil.flights.score import score
+
+T0, T1 = 2.0, 3.5
+
+
+def _first(texts, start: str):
+    return next((t for t, _, text in texts if text.startswith(start)), None)
+
+
+def test_vehicle_link_outage_triggers_both_failsafes(hover, vehicle_outage):
+    installed = vehicle_outage(T0, T1)
+    result = run_scenario(hover(5.0, altitude=20.0, link="latency_ms = 20.0"), in_process=False)
+    (up, down), = installed
+    assert up.dropped == 75 and down.dropped > 0  # 1.5 s of 50 Hz frames, every one lost
+    texts = result.log.texts
+    lost, back = _first(texts, "Vehicle link lost"), _first(texts, "Vehicle link back")
+    # the last frame before the outage was sampled at 1.98 s: lost once 0.5 s have passed
+    assert lost is not None and 1.98 + 0.5 <= lost <= 1.98 + 0.5 + 0.04 + 1e-9
+    assert back is not None and T1 <= back <= T1 + 0.1
+    assert result.motor_cuts == 1
+    t = np.asarray(result.log.t)
+    cut = np.all(np.asarray(result.log.motors) == 0.0, axis=1)
+    t_cut = t[cut]
+    # the last setpoint landed at 2.00 s (answering the 1.96 s frame): cut after 0.5 s more
+    assert 2.0 + 0.5 <= t_cut[0] <= 2.0 + 0.5 + 0.02 + 1e-9
+    live = _first(texts, "Commands back: motors live")
+    assert live is not None and back <= live <= T1 + 0.2
+    assert not cut[t > live + 0.1].all()  # commanding again
+    assert result.latencies[-1] == pytest.approx(0.04)
+
+
+@pytest.mark.xfail(strict=True, reason="after the 1 s motor cut the vehicle is 5 m lower than "
+                   "the companion's altitude filter predicts (no frames, dt clamped to 0.1 s); "
+                   "the χ² gate then refuses every barometer sample, the estimate stays at the "
+                   "old altitude and ALT_HOLD lets the vehicle fall into the ground")
+def test_vehicle_is_caught_after_a_vehicle_link_outage(hover, vehicle_outage):
+    vehicle_outage(T0, T1)
+    result = run_scenario(hover(7.0, altitude=20.0, link="latency_ms = 20.0"), in_process=True)
+    f = score(result)["flight"]
+    assert not f["crashed"]
+    assert f["final_altitude_m"] > 5.0
+
+
+def test_gcs_link_outage_levels_and_holds_altitude(hover):
+    # the pilot tilts forward; the ground station goes silent for 1.5 s, then talks again
+    extra = f"""
+[[timeline]]
+t = 1.0
+action = "pilot"
+x = 0.3
+name = "tilt"
+[[timeline]]
+t = {T0}
+action = "gcs"
+alive = false
+name = "silent"
+[[timeline]]
+t = {T1}
+action = "gcs"
+alive = true
+name = "back"
+"""
+    result = run_scenario(hover(4.5, link="latency_ms = 20.0", extra=extra), in_process=False)
+    texts = result.log.texts
+    lost, back = _first(texts, "GCS link lost"), _first(texts, "GCS link back")
+    # the last MANUAL_CONTROL went out at 1.98 s at the latest: lost 1.0 s after it
+    assert lost is not None and T0 + 0.9 <= lost <= T0 + 1.0 + 0.04 + 1e-9
+    assert back is not None and T1 <= back <= T1 + 0.1
+    assert all(mode == 2 for _, mode in result.log.modes)  # ALT_HOLD throughout
+    t = np.asarray(result.log.t)
+    q = np.asarray(result.log.q_wb)
+    tilt = np.degrees(np.arccos(np.clip(1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1, 1)))
+    assert tilt[(t > T0 - 0.5) & (t < T0)].min() > 8.0  # the pilot's tilt before
+    # the failsafe's target is level at once (ATTITUDE_TARGET, 10 Hz), and the vehicle gets
+    # there within the 0.5 s left before the ground station is back
+    targets = [(tt, qd) for tt, qd, _ in result.log.targets if lost + 0.05 < tt < T1]
+    assert len(targets) >= 3
+    assert all(np.degrees(np.arccos(min(1.0, 1 - 2 * (qd[1] ** 2 + qd[2] ** 2)))) < 0.5
+               for _, qd in targets)
+    assert tilt[(t > lost) & (t <= T1)].min() < 3.0
+    alt = -np.asarray(result.log.p_w)[:, 2]
+    assert np.abs(alt[t > lost] - 10.0).max() < 1.0
+
+
+def test_a_short_gcs_silence_is_not_a_failsafe(hover):
+    extra = """
+[[timeline]]
+t = 2.0
+action = "gcs"
+alive = false
+name = "silent"
+[[timeline]]
+t = 2.8
+action = "gcs"
+alive = true
+name = "back"
+"""
+    result = run_scenario(hover(3.5, link="latency_ms = 20.0", extra=extra), in_process=True)
+    assert _first(result.log.texts, "GCS link lost") is None

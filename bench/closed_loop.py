@@ -7,12 +7,19 @@ the companion's EKF and quaternion PD, the scripted ground station. Prints:
 - the real-time factor of the lockstep flight over loopback UDP (plant + ground station in one
   thread, the companion in another), target ≥ 50×, and the same in-process (no sockets);
 - the stack's added latency in real time: the same flight paced by the wall clock for
-  ``--realtime-s`` seconds; measured loop latency (sample → applied, the plant's clock) minus
-  the configured 40 ms (median and p99; targets ≤ 1 ms, ≤ 3 ms);
+  ``--realtime-s`` seconds, the companion in a process of its own (as ``mavhil companion``
+  runs; a thread would wait for the plant's GIL). Reported: the loop latency up to the moment
+  the setpoint's bytes reached the plant (plant time when the server read them, minus the
+  sample time it answers) minus the configured up-link 20 ms — the stack's own part: the
+  plant's send, UDP both ways, the companion's work, the plant's read (median and p99;
+  targets ≤ 1 ms, ≤ 3 ms). Also shown: sample → applied minus the configured 40 ms, as the
+  plant applies a setpoint, at the first 1 ms physics step after the down-link latency, so it
+  adds 0–1 ms of step quantisation (``added_applied_ms_*``);
 - the companion's compute time per frame (p99, from the UDP flight).
 
 ``--json``: the last line is ``{"udp_realtime_factor", "inprocess_realtime_factor",
-"added_latency_ms_p50", "added_latency_ms_p99", "compute_us_p99"}``.
+"added_latency_ms_p50", "added_latency_ms_p99", "added_applied_ms_p50",
+"added_applied_ms_p99", "compute_us_p99"}``.
 """
 
 from __future__ import annotations
@@ -71,14 +78,18 @@ def main() -> None:
     sc = scenario(a.duration_s)
     udp = run_scenario(sc, in_process=False)
     inproc = run_scenario(sc, in_process=True)
-    rt = run_scenario(scenario(a.realtime_s), in_process=False, clock="realtime")
+    rt = run_scenario(scenario(a.realtime_s), in_process=False, clock="realtime",
+                      companion_process=True)
     configured = (sc.link.up.latency_ms + sc.link.down.latency_ms) * 1e-3
-    added = [(x - configured) * 1e3 for x in rt.latencies]
+    applied = [(x - configured) * 1e3 for x in rt.latencies]
+    added = [(x - sc.link.up.latency_ms * 1e-3) * 1e3 for x in rt.arrival_latencies]
     out = {
         "udp_realtime_factor": round(udp.realtime_factor, 2),
         "inprocess_realtime_factor": round(inproc.realtime_factor, 2),
         "added_latency_ms_p50": round(pct(added, 0.5), 3),
         "added_latency_ms_p99": round(pct(added, 0.99), 3),
+        "added_applied_ms_p50": round(pct(applied, 0.5), 3),
+        "added_applied_ms_p99": round(pct(applied, 0.99), 3),
         "compute_us_p99": round(pct(udp.compute_us, 0.99), 1),
     }
     print(f"closed loop, {a.duration_s:g} s flight (quad-1250, EKF, quaternion PD, 1 kHz "
@@ -87,9 +98,11 @@ def main() -> None:
           f"({udp.wall_s:.2f} s wall; target ≥ 50×)")
     print(f"  in-process lockstep: {out['inprocess_realtime_factor']:7.1f}× real time "
           f"({inproc.wall_s:.2f} s wall)")
-    print(f"  real time, {a.realtime_s:g} s: added latency median "
-          f"{out['added_latency_ms_p50']:.3f} ms, p99 {out['added_latency_ms_p99']:.3f} ms "
-          f"(targets ≤ 1, ≤ 3 ms; {len(added)} setpoints)")
+    print(f"  real time, {a.realtime_s:g} s (companion in its own process): added latency to "
+          f"the plant median {out['added_latency_ms_p50']:.3f} ms, p99 "
+          f"{out['added_latency_ms_p99']:.3f} ms (targets ≤ 1, ≤ 3 ms; {len(added)} setpoints)")
+    print(f"    to the applying 1 ms physics step: median {out['added_applied_ms_p50']:.3f} ms, "
+          f"p99 {out['added_applied_ms_p99']:.3f} ms ({len(applied)} setpoints)")
     print(f"  companion compute: median {pct(udp.compute_us, 0.5):.0f} µs, p99 "
           f"{out['compute_us_p99']:.0f} µs per frame")
     if a.json:

@@ -11,9 +11,9 @@ the 50 Hz link rate):
     commands  = mixer(wrench, V_batt, â_i)              allocation + f_mot⁻¹ + motor gains
 
 The mode law per flight mode (companion/modes.py): ATTITUDE flies the pilot's tilt and thrust;
-ALT_HOLD the pilot's tilt with the altitude held (pilot z → climb rate); VELOCITY turns the
-tilt into a velocity; POSITION holds the position where it was entered; TAKEOFF climbs to the
-take-off altitude; LAND descends at ``land_rate``. The GCS failsafe zeroes the pilot's input
+ALT_HOLD the pilot's tilt with the altitude held (pilot z → climb rate, live once the stick has
+been centred in the mode); VELOCITY turns the tilt into a velocity; POSITION holds the position
+where it was entered; TAKEOFF climbs to the take-off altitude; LAND descends at ``land_rate``. The GCS failsafe zeroes the pilot's input
 before it gets here.
 """
 
@@ -69,6 +69,15 @@ class FlightConfig:
     # predicts over latency + ahrs_lag (commands answering a frame then act latency after it,
     # i.e. latency + ahrs_lag after the attitude they saw — what DelayCompensator assumes)
     ahrs_lag: float = 0.02
+    # s, the motor lag the mixer's speeds are followed with (MotorLead): slower motors (the
+    # disturbance study's 0.178 s) are pre-compensated down to it, faster ones left alone
+    motor_lag: float = 0.08
+    # on the ground after arming, with motor-gain estimation: the collective is held at
+    # spin_up_thrust × weight (motors near hover speed, the vehicle still on the ground) until
+    # every motor's gain agrees with its ESC reports (MotorGainEstimator.ready), at most
+    # spin_up_max seconds; then the take-off proceeds
+    spin_up_thrust: float = 0.8
+    spin_up_max: float = 1.5  # s
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,6 +142,70 @@ def make_estimator(name: str, mag_w=None):
     raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got {name!r}")
 
 
+class MotorLead:
+    """Motor-lag pre-compensation: the rotors follow the mixer's speeds with a lag τ_c < τ.
+
+    The motor model (quaternion-offboard-controller.txt eq. 12; the disturbance study's rotor
+    lag 0.936/(0.178 s + 1), pid-ekf-disturbance-noise.txt eq. 2) held over one frame of
+    ``dt``: ``Ω ← Ω + α (c − Ω)``, ``α = 1 − e^{−dt/τ}``, c the steady speed the command asks
+    for (``a_i f_mot(u_i, V)``). Commands act in order, one frame each, so running that
+    recursion on the commands sent gives ``Ω̂_i``, each rotor's speed when the next command
+    starts to act, whatever the loop latency. The command
+
+        c_i = Ω̂_i + (β/α) (Ω_d,i − Ω̂_i),    β = 1 − e^{−dt/τ_c}
+
+    (clipped to what the motor can give, ``[a_i f_mot(0, V), a_i f_mot(1, V)]``) moves the
+    rotor toward Ω_d,i as a lag τ_c would: a lead ``(τ s + 1)/(τ_c s + 1)`` in discrete form.
+    It is open loop; ``correct(δ, latency)`` adds an ESC report's innovation δ (rad/s, the
+    speed error at the report's sample time) decayed by the motors over the latency,
+    ``e^{−L/τ}``. With τ ≤ τ_c it passes Ω_d through (β/α ≤ 1 is not applied).
+    Units: rad/s, s.
+    """
+
+    def __init__(self, airframe: Airframe, tau_c: float):
+        self.motor = airframe.motor
+        self.tau_c = tau_c
+        self.active = airframe.motor.tau > tau_c
+        self._v_nom = airframe.battery.nominal_v
+        self._dt = -1.0
+        self._alpha = self._ratio = 1.0
+        self.omega: list[float] | None = None
+
+    def reset(self) -> None:
+        self.omega = None
+
+    def start(self, omega) -> None:
+        """The rotors' speeds (rad/s) when the first command of a run acts."""
+        self.omega = [float(w) for w in omega]
+
+    def correct(self, delta, latency: float) -> None:
+        if self.omega is None or delta is None:
+            return
+        k = math.exp(-max(0.0, latency) / self.motor.tau)
+        self.omega = [w + k * d for w, d in zip(self.omega, delta)]
+
+    def speeds(self, omega_d, gains, v_batt: float | None, dt: float) -> list[float]:
+        """The steady speeds c_i (rad/s) to command for the desired speeds ``omega_d``."""
+        m = self.motor
+        if dt != self._dt:
+            self._dt = dt
+            self._alpha = 1.0 - math.exp(-dt / m.tau)
+            self._ratio = (1.0 - math.exp(-dt / self.tau_c)) / self._alpha
+        if self.omega is None:
+            self.omega = [float(w) for w in omega_d]
+        v = self._v_nom if v_batt is None else v_batt
+        lo, hi = m.speed(0.0, v, self._v_nom), m.speed(1.0, v, self._v_nom)
+        alpha, r, out = self._alpha, self._ratio, []
+        for i, w_d in enumerate(omega_d):
+            a = gains[i]
+            w = self.omega[i]
+            c = w + r * (w_d - w)
+            c = a * lo if c < a * lo else a * hi if c > a * hi else c
+            self.omega[i] = w + alpha * (c - w)
+            out.append(c)
+        return out
+
+
 @dataclass
 class FlightStack:
     airframe: Airframe
@@ -145,7 +218,9 @@ class FlightStack:
         self.altitude = AltitudeEstimator()
         # 5 ms substeps: 8 per 40 ms of latency instead of 20 at 2 ms (≈ 20 µs less a frame);
         # the prediction moves by < 0.07° and < 0.05 rad/s even at ±4 rad/s and ±1 N·m
-        self.delay = DelayCompensator(af.inertia, af.motor.tau, substep=0.005)
+        self.lead = MotorLead(af, c.motor_lag)
+        tau_eff = c.motor_lag if self.lead.active else af.motor.tau  # the lag commands see
+        self.delay = DelayCompensator(af.inertia, tau_eff, substep=0.005)
         self.law = make_attitude_law(c.controller, af)
         t_max = af.max_thrust()
         # ωn = 5 rad/s, ζ = 0.8: a grid over ωn 3–6 × ζ 0.8–1.6 × K_i 2/8 × i_range 0.1/0.4 on
@@ -154,20 +229,42 @@ class FlightStack:
         self.pilot = PilotTilt(PilotGains(thrust_max=t_max))
         self.position = PositionController(PositionGains(mass=af.mass, thrust_max=t_max))
         self.mixer = Mixer(af)
-        # adaptation rate 1/s (the default). Tried 10/s: a motor weak from the start is then
-        # learned before the vehicle is lost, but hover tilt noise triples and two laws' π/4
-        # recovery doubles (speed errors in manoeuvres corrupt â); see the xfail in
-        # tests/companion/test_flight_loop.py
-        self.gains_est = MotorGainEstimator(af, MotorGainConfig.for_airframe(af))
-        self.latency = 0.0  # s, the loop latency the plant reports (or the link measures)
+        # motor gains (motor_gain.py): a Kalman update per ESC report, averaging at 0.05/s near
+        # the model (on quad-1250 ±2 rad/s reports learned at 1/s leave 0.1 % gain scatter,
+        # 0.5° of hover tilt), learning a motor > 5 % off at once; the model runs on the
+        # commands as the motors received them (the loop latency); starting at motor.gain
+        self.gains_est = MotorGainEstimator(af, MotorGainConfig.for_airframe(af, rate=0.05))
+        self._nominal_gains = (af.motor.gain,) * af.n_rotors
+        self._spin_up_t: float | None = None  # s, when the ground spin-up began (None: off)
+        self._spin_up_probe = False  # no ESC report known at arming: the first one decides
+        self._rpm_seen: tuple | None = None  # rad/s, the last ESC report (any mode)
+        self._omega_hover = af.hover_omega()
+        # s, the loop latency the plant reports (sample → command applied, NAMED_VALUE_FLOAT
+        # loop_ms) or a test sets; until it is first set the motor model's timing is unknown
+        # and the motor gains are not adapted (MotorGainEstimator: latency None)
+        self._latency = 0.0
+        self._latency_known = False
         self._hold_alt: float | None = None
+        self._climb_live = False
         self._hold_p: tuple | None = None
-        self._last_commands = (0.0,) * af.n_rotors
+        self._last_commands: tuple | None = None  # None: nothing sent yet
+        self._last_t: float | None = None  # s, the sample the last commands answered
+        self._last_saturated = False  # the mixer cut the wrench of the last commands
         self._v_batt: float | None = None
         self._mode = Mode.DISARMED
 
+    @property
+    def latency(self) -> float:
+        """s, the measured loop latency (sample → command applied at the plant); 0 until set."""
+        return self._latency
+
+    @latency.setter
+    def latency(self, value: float) -> None:
+        self._latency = float(value)
+        self._latency_known = True
+
     def reset_controllers(self) -> None:
-        for part in (self.law, self.alt_ctl, self.pilot, self.position):
+        for part in (self.law, self.alt_ctl, self.pilot, self.position, self.lead):
             part.reset()
         self._hold_alt = self._hold_p = None
 
@@ -182,37 +279,101 @@ class FlightStack:
 
     def step(self, frame: SensorFrame, mode: Mode, pilot: PilotCommand, dt: float) -> FrameOutput:
         est = self.estimate(frame, dt)
+        if frame.rotor_speeds is not None:
+            self._rpm_seen = frame.rotor_speeds
         if frame.battery is not None:  # reported at 2 Hz: hold the last voltage between
             self._v_batt = frame.battery.voltage
         v_batt = self._v_batt
-        if self.config.motor_gain_estimation and mode != Mode.DISARMED:
-            self.gains_est.update(self._last_commands, frame.rotor_speeds, v_batt, dt)
+        c = self.config
+        est_gains = c.motor_gain_estimation
+        if mode != Mode.DISARMED:
+            # the motor model runs always (the moment now acting, below); its â only with
+            # motor-gain estimation on
+            self.gains_est.update(self._last_commands, frame.rotor_speeds, v_batt, dt,
+                                  t=frame.t,
+                                  latency=self._latency if self._latency_known else None,
+                                  t_commands=self._last_t, saturated=self._last_saturated)
+        gains = self.gains_est.gains if est_gains else self._nominal_gains
         if mode != self._mode:
-            self._enter(mode, est)
+            self._enter(mode, est, frame)
+        self._last_t, self._last_saturated = frame.t, False
         if mode == Mode.DISARMED:
             self._last_commands = (0.0,) * self.airframe.n_rotors
             return FrameOutput(self._last_commands, Wrench(), AttitudeSetpoint(est.q_wb), est,
                                False)
         ctl_est = est
-        horizon = self.latency + (self.config.ahrs_lag if self.config.estimator == "ahrs" else 0.0)
-        if self.config.delay_compensation and horizon > 0.0:
-            ctl_est = self.delay.predict(est, horizon)
+        horizon = self.latency + (c.ahrs_lag if c.estimator == "ahrs" else 0.0)
+        if c.delay_compensation and horizon > 0.0:
+            ctl_est = self.delay.predict(est, horizon, self._moment_now(gains))
         target = self._setpoint(ctl_est, mode, pilot, dt)
         wrench = self.law.update(ctl_est, target, dt)
-        out = self.mixer.mix(wrench, v_batt, self.gains_est.gains if
-                             self.config.motor_gain_estimation else None)
+        if self._spin_up_t is not None and self._spin_up_probe and frame.rotor_speeds:
+            # armed with no ESC report known: rotors near hover speed in the first report,
+            # before anything sent since could have spun them up, are an airborne start
+            self._spin_up_probe = False
+            if (frame.t <= self._spin_up_t + self._latency + 2.0 * dt
+                    and max(frame.rotor_speeds) > 0.5 * self._omega_hover):
+                self._spin_up_t = None
+        if self._spin_up_t is not None:
+            if (self.gains_est.ready or frame.t - self._spin_up_t > c.spin_up_max
+                    or not self.landed(est)):
+                self._spin_up_t = None
+                self.law.reset()  # what it integrated against the ground goes
+            else:
+                cap = c.spin_up_thrust * self.airframe.mass * G
+                if wrench.thrust > cap:
+                    wrench = replace(wrench, thrust=cap)
+        out = self.mixer.mix(wrench, v_batt, gains)
+        commands = out.commands
+        if self.lead.active:
+            m, vn = self.airframe.motor, self.airframe.battery.nominal_v
+            v = vn if v_batt is None else v_batt
+            speeds = self.lead.speeds(out.omegas, gains, v_batt, dt)
+            commands = tuple(m.command(w / a, v, vn) for w, a in zip(speeds, gains))
         if hasattr(self.law, "track"):
             self.law.track(out.achieved)
         self.delay.record(frame.t, (out.achieved.mx, out.achieved.my, out.achieved.mz))
-        self._last_commands = out.commands
-        return FrameOutput(out.commands, wrench, target, est, out.saturated)
+        self._last_commands, self._last_saturated = commands, out.saturated
+        return FrameOutput(commands, wrench, target, est, out.saturated)
 
-    def _enter(self, mode: Mode, est: Estimate) -> None:
+    def _moment_now(self, gains):
+        """The body moment (N·m) the rotors make at the sample time, from the motor model's
+        speeds ``Ω̂_i = a_i Φ_i`` (MotorGainEstimator, latency-aligned): ``A k_T Ω̂²``. None
+        (the delay compensation then takes the command in effect) before the model starts."""
+        phi = self.gains_est.phi
+        if phi is None:
+            return None
+        k_t = self.airframe.k_T
+        w = self.mixer.achieved([k_t * (a * p) ** 2 for a, p in zip(gains, phi)])
+        return (w.mx, w.my, w.mz)
+
+    def _enter(self, mode: Mode, est: Estimate, frame: SensorFrame | None = None) -> None:
         if self._mode == Mode.DISARMED:
             self.reset_controllers()
+            landed = self.landed(est)
+            if frame is not None and frame.rotor_speeds is not None:
+                self.lead.start(frame.rotor_speeds)
+            elif landed:
+                self.lead.start((0.0,) * self.airframe.n_rotors)  # disarmed: stopped
+            # the ground spin-up: armed on the ground (the estimate landed: its altitude is
+            # relative to the start, so an airborne start looks landed too) with the rotors
+            # stopped (the last ESC report under half the hover speed; none known yet: the
+            # first report decides, in step)
+            rpm = self._rpm_seen
+            turning = rpm is not None and max(rpm) > 0.5 * self._omega_hover
+            self._spin_up_t = (frame.t if frame is not None and landed and not turning
+                               and self.config.motor_gain_estimation
+                               and not self.gains_est.ready else None)
+            self._spin_up_probe = rpm is None
+        took_off = self._mode == Mode.TAKEOFF
         self._mode = mode
         self._hold_alt = est.altitude if est.altitude is not None else 0.0
+        if took_off:  # the hand-over comes a little short of the target: hold the target
+            self._hold_alt = self.config.takeoff_altitude
         self._hold_p = est.p_w
+        # the climb stick counts only once it has been centred in this mode, so entering an
+        # altitude mode with the thrust stick low (as after arming) does not mean "descend"
+        self._climb_live = False
 
     def _setpoint(self, est: Estimate, mode: Mode, pilot: PilotCommand,
                   dt: float) -> AttitudeSetpoint:
@@ -238,6 +399,8 @@ class FlightStack:
         else:
             climb = max(-1.0, min(1.0, 2.0 * pilot.z - 1.0))
             if abs(climb) < 0.1:
+                self._climb_live = True
+            if abs(climb) < 0.1 or not self._climb_live:
                 alt_sp = AltitudeSetpoint(self._hold_alt)
             else:
                 alt_sp = AltitudeSetpoint(None, climb * c.climb_rate_max)

@@ -141,12 +141,26 @@ class CompanionNode:
     def service(self) -> None:
         """Handle what both links hold now, then the housekeeping: :meth:`poll` without the
         wait, for a caller that does its own waiting (a scripted flight, an in-process rig)."""
-        for msg in self.vehicle.recv():
-            self._vehicle_message(msg)
+        self._vehicle_messages(self.vehicle.recv())
         if self.gcs is not None:
             for msg in self.gcs.recv():
                 self._gcs_message(msg)
         self._housekeeping()
+
+    def _vehicle_messages(self, msgs: list) -> None:
+        """The plant sends each frame as one datagram, HIGHRES_IMU first: the messages after an
+        IMU belong to its frame, so the frame closes at the next IMU or at the end of the read
+        (closing it at the IMU itself put that frame's AHRS and ESC reports a frame late)."""
+        imu = None
+        for msg in msgs:
+            if msg.get_type() == "HIGHRES_IMU":
+                if imu is not None:
+                    self._sensor_frame(imu)
+                imu = msg
+            else:
+                self._vehicle_message(msg)
+        if imu is not None:
+            self._sensor_frame(imu)
 
     def _housekeeping(self) -> None:
         now = self.now()
@@ -161,9 +175,7 @@ class CompanionNode:
 
     def _vehicle_message(self, msg) -> None:
         kind = msg.get_type()
-        if kind == "HIGHRES_IMU":
-            self._sensor_frame(msg)
-        elif kind == "ATTITUDE_QUATERNION":
+        if kind == "ATTITUDE_QUATERNION":
             self._latest["attitude"] = wire.decode_attitude_quaternion(msg)
         elif kind == "DISTANCE_SENSOR":
             self._latest["range"] = wire.decode_distance_sensor(msg)
@@ -411,30 +423,40 @@ class CompanionNode:
                                                     int(sup.mode), state))
 
     def _telemetry(self, k: int, out, mode: Mode) -> None:
-        mav, send = self.gcs.mav, self.gcs.send
+        """The frame's GCS telemetry, as one datagram (``Link.send_many``): at 10 Hz ATTITUDE,
+        ATTITUDE_QUATERNION, ATTITUDE_TARGET, LOCAL_POSITION_NED, SERVO_OUTPUT_RAW; at 2 Hz
+        SYS_STATUS and NAMED_VALUE_FLOAT loop_us and lat_ms; nothing on the other frames."""
+        tenth, half = k % 5 == 0, k % 25 == 0
+        if not tenth and not half:
+            return
+        mav = self.gcs.mav
+        msgs = []
         est = out.estimate
         ms = wire.msec(est.t)
-        if k % 5 == 0:  # 10 Hz
+        if tenth:  # 10 Hz
             roll, pitch, yaw = quat_to_euler(est.q_wb)
             w = est.omega_b
-            send(mav.attitude_encode(ms, roll, pitch, yaw, w[0], w[1], w[2]))
+            msgs.append(mav.attitude_encode(ms, roll, pitch, yaw, w[0], w[1], w[2]))
             q = est.q_wb
-            send(mav.attitude_quaternion_encode(ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2]))
+            msgs.append(mav.attitude_quaternion_encode(ms, q[0], q[1], q[2], q[3], w[0], w[1],
+                                                       w[2]))
             t = out.target
             thrust = t.thrust / self.stack.airframe.max_thrust()
-            send(mav.attitude_target_encode(ms, 0, list(t.q_d), *t.omega_ff_b,
-                                            max(0.0, min(1.0, thrust))))
+            msgs.append(mav.attitude_target_encode(ms, 0, list(t.q_d), *t.omega_ff_b,
+                                                   max(0.0, min(1.0, thrust))))
             p = est.p_w or (0.0, 0.0, -(est.altitude or 0.0))
             v = est.v_w or (0.0, 0.0, -(est.climb_rate or 0.0))
-            send(mav.local_position_ned_encode(ms, *p, *v))
+            msgs.append(mav.local_position_ned_encode(ms, *p, *v))
             servos = [round(1000 + 1000 * u) for u in out.commands] + [0] * 8
-            send(mav.servo_output_raw_encode(wire.usec(est.t), 0, *servos[:8]))
-        if k % 25 == 0:  # 2 Hz
+            msgs.append(mav.servo_output_raw_encode(wire.usec(est.t), 0, *servos[:8]))
+        if half:  # 2 Hz
             load = round(min(1000, (self.stats.compute_us[-1] / 20000.0) * 1000))
             v = self._battery_v or 0.0
-            send(mav.sys_status_encode(0, 0, 0, load, round(v * 1000), -1, -1, 0, 0, 0, 0, 0, 0))
-            send(mav.named_value_float_encode(ms, b"loop_us", self.stats.compute_us[-1]))
-            send(mav.named_value_float_encode(ms, b"lat_ms", self.stack.latency * 1e3))
+            msgs.append(mav.sys_status_encode(0, 0, 0, load, round(v * 1000), -1, -1, 0, 0, 0,
+                                              0, 0, 0))
+            msgs.append(mav.named_value_float_encode(ms, b"loop_us", self.stats.compute_us[-1]))
+            msgs.append(mav.named_value_float_encode(ms, b"lat_ms", self.stack.latency * 1e3))
+        self.gcs.send_many(msgs)
 
     # ------------------------------------------------------------ shared
 

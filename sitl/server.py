@@ -31,6 +31,9 @@ class ServerStats:
     lockstep_timeouts: int = 0  # frames whose answer did not come within the timeout
     lateness: list[float] = field(default_factory=list)  # s, real time: frame start − due
     wall_s: float = 0.0
+    # (time_usec answered, plant time the setpoint's bytes were read) per setpoint, when the
+    # server records arrivals: the loop latency without the radio and the 1 ms physics step
+    arrivals: list[tuple[int, float]] = field(default_factory=list)
 
     def lateness_p99(self) -> float:
         xs = sorted(self.lateness)
@@ -40,7 +43,7 @@ class ServerStats:
 class SitlServer:
     def __init__(self, endpoint: PlantEndpoint, link: Link, *, truth: Link | None = None,
                  clock: str = "realtime", speed: float = 1.0, lockstep_timeout_s: float = 1.0,
-                 duration_s: float | None = None):
+                 duration_s: float | None = None, record_arrivals: bool = False):
         if clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
         if not speed > 0:
@@ -49,10 +52,15 @@ class SitlServer:
         self.clock, self.speed = clock, float(speed)
         self.lockstep_timeout_s = lockstep_timeout_s
         self.duration_s = duration_s
+        self.record_arrivals = record_arrivals
         self.stats = ServerStats()
         # looks ahead at what the companion sent, to know when a lockstep frame is answered;
-        # with signing it checks signatures too, so only an authentic setpoint releases a frame
+        # with signing it checks signatures too, so only an authentic setpoint releases a frame.
+        # Datagrams are looked at with the endpoint's own codec (Codec.peek: parsed once, on
+        # arrival, and only accounted when the radio delivers them); a stream's chunks (TCP,
+        # serial: a packet may span two reads) with this streaming codec of its own.
         self._peek = Codec(0, 0, link.codec.signing)
+        self._datagrams = link.transport.kind in ("udpin", "udpout", "memory")
         self._stopped = False
         self._t0_wall: float | None = None  # real time: wall time of plant time 0
 
@@ -158,12 +166,33 @@ class SitlServer:
             if transport.kind == "udpin":
                 transport.set_peer(transport.last_source)
             self.endpoint.receive(data, t)
-            if answer_usec is not None and not answered:
-                answered = self._answers(data, answer_usec)
+            ask = answer_usec is not None and not answered
+            if ask or self.record_arrivals:
+                msgs = self._look(data)
+                if self.record_arrivals:
+                    self._record_arrivals(msgs, t)
+                if ask:
+                    answered = self._answered(msgs, answer_usec)
         return answered
 
+    def _look(self, data: bytes) -> list:
+        """The messages in what the companion sent (parsed once: see ``_peek``)."""
+        return self.endpoint.codec.peek(data) if self._datagrams else self._peek.decode(data)
+
+    def _record_arrivals(self, msgs: list, t: float) -> None:
+        for msg in msgs:
+            kind = msg.get_type()
+            if kind == "HIL_ACTUATOR_CONTROLS":
+                self.stats.arrivals.append((msg.time_usec, t))
+            elif kind == "SET_ATTITUDE_TARGET":
+                self.stats.arrivals.append((msg.time_boot_ms * 1000, t))
+
     def _answers(self, data: bytes, usec: int) -> bool:
-        for msg in self._peek.decode(data):
+        return self._answered(self._look(data), usec)
+
+    @staticmethod
+    def _answered(msgs: list, usec: int) -> bool:
+        for msg in msgs:
             kind = msg.get_type()
             if kind == "HIL_ACTUATOR_CONTROLS" and msg.time_usec >= usec:
                 return True

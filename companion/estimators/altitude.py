@@ -14,7 +14,10 @@ accelerometer bias along world up (m/s²) and barometer offset (m). Plain floats
 Because the barometer offset ``b_p`` is a state that the range finder observes, the estimate does
 not step when the range finder drops out or comes back: the barometer carries on from where the
 range finder left it. Each measurement is χ²-gated (1 dof); NaN or out-of-range samples are
-refused and counted.
+refused and counted. A barometer refused by the gate for ``reset_after_s`` on end means the
+state has lost track (a link outage with the vehicle falling, a model far off): the altitude is
+re-initialised from the barometer and the climb rate made uncertain, as PX4's EKF2 resets to a
+height source whose innovations keep failing.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from dataclasses import dataclass
 
 from companion.estimate import Estimate, EstimatorHealth
 from companion.estimators.base import GRAVITY, finite
-from mavhil.geometry import IDENTITY, quat_rotate
+from mavhil.geometry import IDENTITY
 from mavhil.measurements import SensorFrame
 
 __all__ = ["AltitudeConfig", "AltitudeEstimator", "pressure_altitude"]
@@ -46,6 +49,7 @@ class AltitudeConfig:
     gate: float = 16.0  # χ²(1) threshold (4σ)
     gravity: float = GRAVITY
     h0: float = 0.0  # m, altitude at the first sample (0: on the ground at the start point)
+    reset_after_s: float = 0.5  # s of the barometer gated out on end before a reset to it
 
 
 class AltitudeEstimator:
@@ -68,6 +72,8 @@ class AltitudeEstimator:
         self._t = 0.0
         self._source = "none"
         self._q = IDENTITY
+        self._baro_refused_since: float | None = None
+        self.resets = 0
 
     @property
     def source(self) -> str:
@@ -84,7 +90,12 @@ class AltitudeEstimator:
         f = frame.imu.accel_b
         if dt > 0.0 and math.isfinite(dt):
             if finite(f) and max(abs(f[0]), abs(f[1]), abs(f[2])) < 160.0:
-                a_up = -(quat_rotate(q, f)[2] + c.gravity)
+                # (R(q) f)_z as quat_rotate computes it
+                w, x, y, z = q
+                tx = 2.0 * (y * f[2] - z * f[1])
+                ty = 2.0 * (z * f[0] - x * f[2])
+                tz = 2.0 * (x * f[1] - y * f[0])
+                a_up = -((f[2] + w * tz + (x * ty - y * tx)) + c.gravity)
             else:
                 self._rejected += 1
                 a_up = self._x[2]  # no information: coast on the bias (zero net acceleration)
@@ -107,45 +118,83 @@ class AltitudeEstimator:
                 ok = self._scalar(hb, (1.0, 0.0, 0.0, 1.0), c.baro_noise)
                 if ok and not used_range:
                     self._source = "baro"
+                self._watch_baro(ok, hb, b.t)
             else:
                 self._rejected += 1
         if used_range:
             self._source = "range"
         return self.estimate(frame)
 
+    def _watch_baro(self, accepted: bool, hb: float, t: float) -> None:
+        if accepted:
+            self._baro_refused_since = None
+            return
+        if self._baro_refused_since is None:
+            self._baro_refused_since = t
+        elif t - self._baro_refused_since >= self.config.reset_after_s:
+            self._reset_to_baro(hb)
+
+    def _reset_to_baro(self, hb: float) -> None:
+        """Altitude from the barometer (offset kept), climb rate unknown (σ 3 m/s)."""
+        c = self.config
+        _, _, ba, bp = self._x
+        self._x = [hb - bp, 0.0, ba, bp]
+        P = self._P
+        self._P = [[c.baro_noise ** 2, 0.0, 0.0, 0.0], [0.0, 9.0, 0.0, 0.0],
+                   [0.0, 0.0, P[2][2], 0.0], [0.0, 0.0, 0.0, P[3][3]]]
+        self._baro_refused_since = None
+        self.resets += 1
+
     def _predict(self, a_up: float, dt: float) -> None:
         c = self.config
         h, v, ba, bp = self._x
         a = a_up - ba
         self._x = [h + v * dt + 0.5 * a * dt * dt, v + a * dt, ba, bp]
-        # F = [[1, dt, −dt²/2, 0], [0, 1, −dt, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
-        F = [[1.0, dt, -0.5 * dt * dt, 0.0], [0.0, 1.0, -dt, 0.0],
-             [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
-        P = self._P
-        FP = [[sum(F[i][k] * P[k][j] for k in range(4)) for j in range(4)] for i in range(4)]
-        P = [[sum(FP[i][k] * F[j][k] for k in range(4)) for j in range(4)] for i in range(4)]
+        # P' = F P Fᵀ + Q with F = [[1, dt, e, 0], [0, 1, −dt, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
+        # e = −dt²/2, unrolled (F's zeros and ones skipped, the sums kept in the same order)
+        e, m = -0.5 * dt * dt, -dt
+        (p00, p01, p02, p03), (p10, p11, p12, p13), (p20, p21, p22, p23), \
+            (p30, p31, p32, p33) = self._P
+        # A = F P (rows 2 and 3 of P unchanged)
+        a00, a01, a02, a03 = p00 + dt * p10 + e * p20, p01 + dt * p11 + e * p21, \
+            p02 + dt * p12 + e * p22, p03 + dt * p13 + e * p23
+        a10, a11, a12, a13 = p10 + m * p20, p11 + m * p21, p12 + m * p22, p13 + m * p23
+        # P' = A Fᵀ: column 0 = A₀ + dt A₁ + e A₂, column 1 = A₁ − dt A₂, columns 2, 3 = A's
         qa = (c.accel_noise * dt) ** 2
-        P[0][0] += 0.25 * qa * dt * dt
-        P[0][1] += 0.5 * qa * dt
-        P[1][0] += 0.5 * qa * dt
-        P[1][1] += qa
-        P[2][2] += c.accel_bias_walk ** 2 * dt
-        P[3][3] += c.baro_walk ** 2 * dt
-        self._P = P
+        self._P = [
+            [a00 + dt * a01 + e * a02 + 0.25 * qa * dt * dt, a01 + m * a02 + 0.5 * qa * dt,
+             a02, a03],
+            [a10 + dt * a11 + e * a12 + 0.5 * qa * dt, a11 + m * a12 + qa, a12, a13],
+            [p20 + dt * p21 + e * p22, p21 + m * p22, p22 + c.accel_bias_walk ** 2 * dt, p23],
+            [p30 + dt * p31 + e * p32, p31 + m * p32, p32, p33 + c.baro_walk ** 2 * dt]]
 
     def _scalar(self, z: float, H, sigma: float) -> bool:
+        """One χ²-gated scalar update with ``H = (1, 0, 0, h3)``, ``h3`` 0 (range: h) or
+        1 (barometer: h + b_p): ``S = H P Hᵀ + σ²``, ``K = P Hᵀ / S``, ``P −= K (P Hᵀ)ᵀ``."""
         P = self._P
-        PH = [sum(P[i][k] * H[k] for k in range(4)) for i in range(4)]
-        S = sum(H[i] * PH[i] for i in range(4)) + sigma * sigma
-        y = z - sum(H[i] * self._x[i] for i in range(4))
+        x0, x1, x2, x3 = self._x
+        if H[3]:
+            PH = [P[0][0] + P[0][3], P[1][0] + P[1][3], P[2][0] + P[2][3], P[3][0] + P[3][3]]
+            S = PH[0] + PH[3] + sigma * sigma
+            y = z - (x0 + x3)
+        else:
+            PH = [P[0][0], P[1][0], P[2][0], P[3][0]]
+            S = PH[0] + sigma * sigma
+            y = z - x0
         d2 = y * y / S
         self._ratio = d2 / self.config.gate
         if d2 > self.config.gate:
             self._rejected += 1
             return False
-        K = [PH[i] / S for i in range(4)]
-        self._x = [self._x[i] + K[i] * y for i in range(4)]
-        self._P = [[P[i][j] - K[i] * PH[j] for j in range(4)] for i in range(4)]
+        k0, k1, k2, k3 = PH[0] / S, PH[1] / S, PH[2] / S, PH[3] / S
+        self._x = [x0 + k0 * y, x1 + k1 * y, x2 + k2 * y, x3 + k3 * y]
+        h0, h1, h2, h3 = PH
+        (p00, p01, p02, p03), (p10, p11, p12, p13), (p20, p21, p22, p23), \
+            (p30, p31, p32, p33) = P
+        self._P = [[p00 - k0 * h0, p01 - k0 * h1, p02 - k0 * h2, p03 - k0 * h3],
+                   [p10 - k1 * h0, p11 - k1 * h1, p12 - k1 * h2, p13 - k1 * h3],
+                   [p20 - k2 * h0, p21 - k2 * h1, p22 - k2 * h2, p23 - k2 * h3],
+                   [p30 - k3 * h0, p31 - k3 * h1, p32 - k3 * h2, p33 - k3 * h3]]
         return True
 
     @property

@@ -23,7 +23,7 @@ from collections import deque
 from dataclasses import replace
 
 from companion.estimate import Estimate
-from mavhil.geometry import quat_exp, quat_mul
+from mavhil.geometry import quat_exp
 
 __all__ = ["DelayCompensator"]
 
@@ -59,7 +59,9 @@ class DelayCompensator:
         """The estimate moved from ``est.t`` to ``est.t + latency`` (s)."""
         if not (latency > 0.0 and math.isfinite(latency)):
             return est
-        times = [c[0] for c in self._cmds]
+        cmds = self._cmds
+        times = [c[0] for c in cmds]
+        last = len(times) - 1
         ixx, iyy, izz = self.inertia
         n = max(1, int(math.ceil(latency / self.substep)))
         h = latency / n
@@ -67,10 +69,19 @@ class DelayCompensator:
         m = moment_now if moment_now is not None else self._command_at(times, est.t - latency)
         mx, my, mz = m
         wx, wy, wz = est.omega_b
-        q = est.q_wb
+        qw, qx, qy, qz = est.q_wb
         t = est.t
+        # the command in effect at each substep's midpoint τ: the newest with t_i + L ≤ τ;
+        # τ only grows, so walk an index forward instead of bisecting each substep
+        i = bisect_right(times, t + 0.5 * h - latency) - 1
+        cx, cy, cz = cmds[i][1] if i >= 0 else (0.0, 0.0, 0.0)
+        half_h = 0.5 * h
         for _ in range(n):
-            cx, cy, cz = self._command_at(times, t + 0.5 * h - latency)
+            tau = t + 0.5 * h - latency
+            if i < last and times[i + 1] <= tau:
+                while i < last and times[i + 1] <= tau:
+                    i += 1
+                cx, cy, cz = cmds[i][1]
             mx += a * (cx - mx)
             my += a * (cy - my)
             mz += a * (cz - mz)
@@ -78,11 +89,23 @@ class DelayCompensator:
             dwx = (mx - (iyy - izz) * wy * wz) / ixx
             dwy = (my - (izz - ixx) * wz * wx) / iyy
             dwz = (mz - (ixx - iyy) * wx * wy) / izz
-            # midpoint rates for the attitude step
-            q = quat_mul(q, quat_exp(((wx + 0.5 * h * dwx) * h, (wy + 0.5 * h * dwy) * h,
-                                      (wz + 0.5 * h * dwz) * h)))
+            # midpoint rates for the attitude step: q ← q ⊗ exp(ω_mid h), inline
+            rx = (wx + half_h * dwx) * h
+            ry = (wy + half_h * dwy) * h
+            rz = (wz + half_h * dwz) * h
+            angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if angle < 1e-8:
+                ew, ex, ey, ez = quat_exp((rx, ry, rz))
+            else:
+                k = math.sin(0.5 * angle) / angle
+                ew, ex, ey, ez = math.cos(0.5 * angle), k * rx, k * ry, k * rz
+            qw, qx, qy, qz = (qw * ew - qx * ex - qy * ey - qz * ez,
+                              qw * ex + qx * ew + qy * ez - qz * ey,
+                              qw * ey - qx * ez + qy * ew + qz * ex,
+                              qw * ez + qx * ey - qy * ex + qz * ew)
             wx, wy, wz = wx + h * dwx, wy + h * dwy, wz + h * dwz
             t += h
+        q = (qw, qx, qy, qz)
         nq = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
         q = (q[0] / nq, q[1] / nq, q[2] / nq, q[3] / nq)
         p = est.p_w

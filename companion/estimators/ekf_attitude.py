@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
+from numpy import dot
 from scipy.stats import chi2
 
 from companion.estimate import Estimate, EstimatorHealth
@@ -42,15 +43,19 @@ __all__ = ["AttitudeEkfConfig", "AttitudeEkf", "f_att", "F_att", "quat_exp_jacob
 
 
 # ------------------------------------------------------------------ pure model functions
+def _exp_jacobian_coeffs(a: float) -> tuple[float, float]:
+    """``s = sin(a/2)/a`` and ``(ds/da)/a`` at rotation angle a (series below 1e-6 rad):
+    ``∂ quat_exp(θ)/∂θ = [−½ s θᵀ; s I + (ds/da / a) θ θᵀ]``."""
+    if a < 1e-6:
+        return 0.5 - a * a / 48.0, -1.0 / 24.0
+    return (math.sin(0.5 * a) / a,
+            (0.5 * math.cos(0.5 * a) * a - math.sin(0.5 * a)) / (a * a * a))
+
+
 def quat_exp_jacobian(rv) -> np.ndarray:
     """``∂ quat_exp(θ) / ∂θ`` (4 × 3) at rotation vector θ."""
     x, y, z = rv
-    a = math.sqrt(x * x + y * y + z * z)
-    if a < 1e-6:
-        s, ds_over_a = 0.5 - a * a / 48.0, -1.0 / 24.0
-    else:
-        s = math.sin(0.5 * a) / a
-        ds_over_a = (0.5 * math.cos(0.5 * a) * a - math.sin(0.5 * a)) / (a * a * a)
+    s, ds_over_a = _exp_jacobian_coeffs(math.sqrt(x * x + y * y + z * z))
     return np.array([
         [-0.5 * s * x, -0.5 * s * y, -0.5 * s * z],
         [s + ds_over_a * x * x, ds_over_a * x * y, ds_over_a * x * z],
@@ -85,11 +90,41 @@ def f_att(x: np.ndarray, gyro, dt: float) -> np.ndarray:
 
 def F_att(x: np.ndarray, gyro, dt: float) -> np.ndarray:
     """``∂f_att/∂x`` (7 × 7)."""
-    rv = ((gyro[0] - x[4]) * dt, (gyro[1] - x[5]) * dt, (gyro[2] - x[6]) * dt)
-    F = _I7.copy()
-    F[:4, :4] = _rmat(quat_exp(rv))
-    F[:4, 4:] = -dt * _lmat(x[:4]) @ quat_exp_jacobian(rv)
-    return F
+    return np.array(_transition(x, gyro, dt)[1]).reshape(7, 7)
+
+
+def _transition(x, gyro, dt: float) -> tuple[tuple, list]:
+    """``f_att`` (q' as 4 floats) and ``F_att`` (49 floats, row-major), plain floats.
+
+    ``∂q'/∂q = R(e)`` with ``e = exp(r)``, ``r = (ω − b) dt``; ``∂q'/∂b = G = −dt L(q) J_exp``
+    with ``J_exp = [−½ s rᵀ; s I + d r rᵀ]`` (``_exp_jacobian_coeffs``), i.e. with ``L_v`` the
+    last three columns of L(q): ``G = −dt (s L_v + (d L_v r − ½ s q) rᵀ)``."""
+    w, qx, qy, qz = float(x[0]), float(x[1]), float(x[2]), float(x[3])
+    r0 = (gyro[0] - x[4]) * dt
+    r1 = (gyro[1] - x[5]) * dt
+    r2 = (gyro[2] - x[6]) * dt
+    r0, r1, r2 = float(r0), float(r1), float(r2)
+    ew, ex, ey, ez = quat_exp((r0, r1, r2))
+    s, d = _exp_jacobian_coeffs(math.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
+    # L_v rows: (−x, −y, −z), (w, −z, y), (z, w, −x), (−y, x, w)
+    l0 = (-qx * r0 - qy * r1 - qz * r2) * d - 0.5 * s * w
+    l1 = (w * r0 - qz * r1 + qy * r2) * d - 0.5 * s * qx
+    l2 = (qz * r0 + w * r1 - qx * r2) * d - 0.5 * s * qy
+    l3 = (-qy * r0 + qx * r1 + w * r2) * d - 0.5 * s * qz
+    m = -dt
+    ms = m * s
+    qn = (w * ew - qx * ex - qy * ey - qz * ez,
+          w * ex + qx * ew + qy * ez - qz * ey,
+          w * ey - qx * ez + qy * ew + qz * ex,
+          w * ez + qx * ey - qy * ex + qz * ew)
+    F = [ew, -ex, -ey, -ez, -ms * qx + m * l0 * r0, -ms * qy + m * l0 * r1, -ms * qz + m * l0 * r2,
+         ex, ew, ez, -ey, ms * w + m * l1 * r0, -ms * qz + m * l1 * r1, ms * qy + m * l1 * r2,
+         ey, -ez, ew, ex, ms * qz + m * l2 * r0, ms * w + m * l2 * r1, -ms * qx + m * l2 * r2,
+         ez, ey, -ex, ew, -ms * qy + m * l3 * r0, ms * qx + m * l3 * r1, ms * w + m * l3 * r2,
+         0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0,
+         0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+         0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    return qn, F
 
 
 def h_dir(x: np.ndarray, u) -> np.ndarray:
@@ -107,14 +142,14 @@ def H_dir(x: np.ndarray, u) -> np.ndarray:
     """``∂h_dir/∂x`` (3 × 7)."""
     w, qx, qy, qz = x[0], x[1], x[2], x[3]
     r0, r1, r2 = u
-    H = np.zeros((3, 7))
-    H[0, :4] = (2 * qz * r1 - 2 * qy * r2, 2 * qy * r1 + 2 * qz * r2,
-                -4 * qy * r0 + 2 * qx * r1 - 2 * w * r2, -4 * qz * r0 + 2 * w * r1 + 2 * qx * r2)
-    H[1, :4] = (-2 * qz * r0 + 2 * qx * r2, 2 * qy * r0 - 4 * qx * r1 + 2 * w * r2,
-                2 * qx * r0 + 2 * qz * r2, -2 * w * r0 - 4 * qz * r1 + 2 * qy * r2)
-    H[2, :4] = (2 * qy * r0 - 2 * qx * r1, 2 * qz * r0 - 2 * w * r1 - 4 * qx * r2,
-                2 * w * r0 + 2 * qz * r1 - 4 * qy * r2, 2 * qx * r0 + 2 * qy * r1)
-    return H
+    return np.array([
+        [2 * qz * r1 - 2 * qy * r2, 2 * qy * r1 + 2 * qz * r2,
+         -4 * qy * r0 + 2 * qx * r1 - 2 * w * r2, -4 * qz * r0 + 2 * w * r1 + 2 * qx * r2,
+         0.0, 0.0, 0.0],
+        [-2 * qz * r0 + 2 * qx * r2, 2 * qy * r0 - 4 * qx * r1 + 2 * w * r2,
+         2 * qx * r0 + 2 * qz * r2, -2 * w * r0 - 4 * qz * r1 + 2 * qy * r2, 0.0, 0.0, 0.0],
+        [2 * qy * r0 - 2 * qx * r1, 2 * qz * r0 - 2 * w * r1 - 4 * qx * r2,
+         2 * w * r0 + 2 * qz * r1 - 4 * qy * r2, 2 * qx * r0 + 2 * qy * r1, 0.0, 0.0, 0.0]])
 
 
 def h_yaw(x: np.ndarray) -> np.ndarray:
@@ -129,13 +164,9 @@ def H_yaw(x: np.ndarray) -> np.ndarray:
     a = 2 * (w * qz + qx * qy)
     c = 1 - 2 * (qy * qy + qz * qz)
     d = a * a + c * c
-    H = np.zeros((1, 7))
     # dψ = (c da − a dc) / (a² + c²)
-    H[0, 0] = c * 2 * qz / d
-    H[0, 1] = c * 2 * qy / d
-    H[0, 2] = (c * 2 * qx + a * 4 * qy) / d
-    H[0, 3] = (c * 2 * w + a * 4 * qz) / d
-    return H
+    return np.array([[c * 2 * qz / d, c * 2 * qy / d, (c * 2 * qx + a * 4 * qy) / d,
+                      (c * 2 * w + a * 4 * qz) / d, 0.0, 0.0, 0.0]])
 
 
 def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, int]:
@@ -144,16 +175,38 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, in
     ``H`` is the block's Jacobian rows, ``h`` its predicted measurement at the current state,
     ``gate`` the χ² threshold for its dimension, ``angle`` True when its residual is an angle
     (wrapped to ±π). Each block is gated on its own Mahalanobis distance ``yᵀ S⁻¹ y`` (S the
-    block's part of the joint innovation covariance); the first failing block is dropped and
-    the rest fused again, so a rejected block never touches the state. Returns the accepted
-    flags, the largest ``d²/gate`` seen, and how many blocks were rejected.
+    block's part of the joint innovation covariance ``H P Hᵀ + R``, R block-diagonal, so
+    ``S_b = H_b P H_bᵀ + R_b``); a rejected block never touches the state: the distances are
+    computed from the prior, the failing blocks dropped, and the rest fused in one update.
+    Returns the accepted flags, the largest ``d²/gate`` seen, and how many blocks were rejected.
     """
-    ok = [True] * len(blocks)
+    P = ekf.P
+    ok = []
     worst = 0.0
     rejected = 0
-    while any(ok):
-        idx = [k for k, v in enumerate(ok) if v]
-        use = [blocks[k] for k in idx]
+    for b in blocks:
+        H = b[1]
+        S = dot(H, dot(P, H.T)) + b[3]
+        y = (b[0] - b[2]).tolist()
+        if b[5]:  # an angle: its (first) residual wrapped, as in the update
+            y[0] = wrap_pi(y[0])
+        d2 = _mahalanobis(y, S)
+        r = d2 / b[4]
+        if r > worst:
+            worst = r
+        good = not r > 1.0
+        if not good:
+            rejected += 1
+        ok.append(good)
+    use = [b for b, g in zip(blocks, ok) if g]
+    if not use:
+        return ok, worst, rejected
+    if len(use) == 1:
+        b = use[0]
+        m = b[0].shape[0]
+        z, H, hx, R = b[0].reshape(m, 1), b[1], b[2].reshape(m, 1), b[3]
+        angles = [0] if b[5] else []
+    else:
         z = np.concatenate([b[0] for b in use]).reshape(-1, 1)
         H = np.vstack([b[1] for b in use])
         hx = np.concatenate([b[2] for b in use]).reshape(-1, 1)
@@ -168,35 +221,37 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, in
                 angles.append(i)
             i += m
 
-        def residual(za, zb):
-            y = za - zb
-            for j in angles:
-                y[j, 0] = wrap_pi(float(y[j, 0]))
-            return y
+    def residual(za, zb):
+        y = za - zb
+        for j in angles:
+            y[j, 0] = wrap_pi(float(y[j, 0]))
+        return y
 
-        x_old, P_old = ekf.x.copy(), ekf.P.copy()
-        ekf.update(z, lambda _x: H, lambda _x: hx, R=R, residual=residual)
-        y = ekf.y[:, 0]
-        S = ekf.S
-        bad = None
-        i = 0
-        for k, b in zip(idx, use):
-            m = b[0].shape[0]
-            yb = y[i:i + m]
-            d2 = float(yb @ np.linalg.solve(S[i:i + m, i:i + m], yb)) if m > 1 else \
-                float(yb[0] * yb[0] / S[i, i])
-            r = d2 / b[4]
-            if r > worst:
-                worst = r
-            if r > 1.0 and bad is None:
-                bad = k
-            i += m
-        if bad is None:
-            return ok, worst, rejected
-        ekf.x, ekf.P = x_old, P_old
-        ok[bad] = False
-        rejected += 1
+    ekf.update(z, lambda _x: H, lambda _x: hx, R=R, residual=residual)
     return ok, worst, rejected
+
+
+def _mahalanobis(y: list, S: np.ndarray) -> float:
+    """``yᵀ S⁻¹ y`` for a 1-, 2- or 3-element residual (plain floats; S symmetric positive
+    definite), by the adjugate; larger blocks through numpy."""
+    m = len(y)
+    if m == 1:
+        return y[0] * y[0] / float(S[0, 0])
+    if m == 2:
+        (a, b), (_, d) = S.tolist()
+        y0, y1 = y
+        return (d * y0 * y0 - 2.0 * b * y0 * y1 + a * y1 * y1) / (a * d - b * b)
+    if m == 3:
+        (a, b, c), (_, d, e), (_, _, f) = S.tolist()
+        # adjugate of [[a, b, c], [b, d, e], [c, e, f]]
+        A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+        D, E, F = a * f - c * c, b * c - a * e, a * d - b * b
+        det = a * A + b * B + c * C
+        y0, y1, y2 = y
+        return (A * y0 * y0 + D * y1 * y1 + F * y2 * y2
+                + 2.0 * (B * y0 * y1 + C * y0 * y2 + E * y1 * y2)) / det
+    ya = np.array(y)
+    return float(ya @ np.linalg.solve(S, ya))
 
 
 # ------------------------------------------------------------------ the filter
@@ -241,6 +296,8 @@ class AttitudeEkf:
         ekf.x = np.array([[q[0]], [q[1]], [q[2]], [q[3]], [0.0], [0.0], [0.0]])
         ekf.P = np.diag([c.p0_att ** 2] * 4 + [c.p0_bias ** 2] * 3)
         self._ekf = ekf
+        self._xl = [float(v) for v in ekf.x[:, 0]]  # the state as plain floats (hot path)
+        self._R_mag = np.array([[c.mag_heading_noise ** 2]])
         self._omega = (0.0, 0.0, 0.0)
         self._t = 0.0
         self._rejected = 0
@@ -261,34 +318,54 @@ class AttitudeEkf:
             self._rejected += 1
             return False
         ekf = self._ekf
-        x = ekf.x[:, 0]
-        F = F_att(x, gyro, dt)
-        xn = f_att(x, gyro, dt)
-        # process noise: gyro white noise through ∂q'/∂b (same map as −ω), bias random walk
+        x = self._xl
+        qn, Fl = _transition(x, gyro, dt)
+        F = np.array(Fl).reshape(7, 7)
+        # process noise: gyro white noise through ∂q'/∂b (same map as −ω), bias random walk:
+        # Q = [σ_g² G Gᵀ, 0; 0, σ_b² dt I]
+        P = dot(dot(F, ekf.P), F.T)
         G = F[:4, 4:]
-        Q = np.zeros((7, 7))
-        Q[:4, :4] = (c.gyro_noise ** 2) * (G @ G.T)
-        Q[4:, 4:] = np.eye(3) * (c.bias_walk ** 2 * dt)
-        ekf.P = F @ ekf.P @ F.T + Q
-        self._set_x(xn)
-        self._omega = (gyro[0] - xn[4], gyro[1] - xn[5], gyro[2] - xn[6])
+        P[:4, :4] += (c.gyro_noise ** 2) * dot(G, G.T)
+        qb = c.bias_walk ** 2 * dt
+        P[4, 4] += qb
+        P[5, 5] += qb
+        P[6, 6] += qb
+        ekf.P = P
+        b0, b1, b2 = x[4], x[5], x[6]
+        self._store(qn, b0, b1, b2)
+        self._omega = (gyro[0] - b0, gyro[1] - b1, gyro[2] - b2)
         return True
 
     def _set_x(self, x: np.ndarray) -> None:
         """Store x with q normalised (w ≥ 0), and P projected through the normalisation,
         ``J = (I − q qᵀ) / |q|``, so no variance is left along the unit-norm direction."""
-        n = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3])
-        x = x / n
-        x[4:] *= n
-        if x[0] < 0.0:
-            x[:4] = -x[:4]
-        self._ekf.x = x.reshape(7, 1)
-        q = x[:4]
-        J4 = (_I4 - np.outer(q, q)) / n
-        P = self._ekf.P
-        P[:4, :] = J4 @ P[:4, :]
-        P[:, :4] = P[:, :4] @ J4.T
-        self._ekf.P = 0.5 * (P + P.T)
+        x = x.tolist()
+        self._store(x[:4], x[4], x[5], x[6])
+
+    def _store(self, q, b0: float, b1: float, b2: float) -> None:
+        """:meth:`_set_x` on plain floats: q (4, not yet normalised) and the bias."""
+        n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        w, qx, qy, qz = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+        b0, b1, b2 = b0 / n * n, b1 / n * n, b2 / n * n
+        if w < 0.0:
+            w, qx, qy, qz = -w, -qx, -qy, -qz
+        xl = [w, qx, qy, qz, b0, b1, b2]
+        self._xl = xl
+        ekf = self._ekf
+        ekf.x = np.array(xl).reshape(7, 1)
+        # J = blockdiag((I − q qᵀ) / n, I)
+        ww, wx, wy, wz = w * w, w * qx, w * qy, w * qz
+        xx, xy, xz, yy, yz, zz = qx * qx, qx * qy, qx * qz, qy * qy, qy * qz, qz * qz
+        J = np.array([
+            (1.0 - ww) / n, -wx / n, -wy / n, -wz / n, 0.0, 0.0, 0.0,
+            -wx / n, (1.0 - xx) / n, -xy / n, -xz / n, 0.0, 0.0, 0.0,
+            -wy / n, -xy / n, (1.0 - yy) / n, -yz / n, 0.0, 0.0, 0.0,
+            -wz / n, -xz / n, -yz / n, (1.0 - zz) / n, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).reshape(7, 7)
+        P = dot(dot(J, ekf.P), J.T)
+        ekf.P = 0.5 * (P + P.T)
 
     def _fuse(self, blocks) -> list[bool]:
         ok, worst, rejected = gated_fuse(self._ekf, blocks)
@@ -319,7 +396,7 @@ class AttitudeEkf:
                 # a multirotor's accelerometer reads "level" whenever it accelerates: with GPS
                 # velocity matching available it only steadies the tilt
                 sigma *= c.accel_gps_inflation
-        x = self._ekf.x[:, 0]
+        x = self._xl
         return (z, H_dir(x, u), h_dir(x, u), _I3 * (sigma * sigma), self._gate3, False), fn
 
     def _accel_result(self, ok: bool, f_b, fn: float, dt: float) -> None:
@@ -346,10 +423,9 @@ class AttitudeEkf:
             return None
         roll, pitch, yaw = quat_to_euler(self.q_wb)
         psi = self._mag_yaw(m_b, roll, pitch)
-        x = self._ekf.x[:, 0]
+        x = self._xl
         self._mag_psi = (roll, pitch, psi)
-        return (np.array([psi]), H_yaw(x), h_yaw(x), np.array([[c.mag_heading_noise ** 2]]),
-                self._gate1, True)
+        return (np.array([psi]), H_yaw(x), h_yaw(x), self._R_mag, self._gate1, True)
 
     def _mag_result(self, ok: bool, dt: float) -> None:
         if ok:
@@ -389,7 +465,7 @@ class AttitudeEkf:
         qc = quat_mul(quat_exp(dtheta_w), q)
         u = (0.0, 0.0, -1.0)
         z = np.array(quat_rotate_inv(qc, u))
-        x = self._ekf.x[:, 0]
+        x = self._xl
         return self._fuse([(z, H_dir(x, u), h_dir(x, u), _I3 * (sigma * sigma), self._gate3,
                             False)])[0]
 
@@ -449,7 +525,8 @@ class AttitudeEkf:
             lp = self._f_lp
             a = min(1.0, dt / 0.5) if lp is not None else 1.0
             lp = lp or f
-            self._f_lp = tuple(lp[i] + a * (f[i] - lp[i]) for i in range(3))
+            self._f_lp = (lp[0] + a * (f[0] - lp[0]), lp[1] + a * (f[1] - lp[1]),
+                          lp[2] + a * (f[2] - lp[2]))
         if self.predict(imu.gyro_b, dt):
             self._t = frame.t
             ab, fn = self._accel_block(imu.accel_b)
@@ -476,17 +553,17 @@ class AttitudeEkf:
 
     @property
     def q_wb(self):
-        x = self._ekf.x
-        return (float(x[0, 0]), float(x[1, 0]), float(x[2, 0]), float(x[3, 0]))
+        x = self._xl
+        return (x[0], x[1], x[2], x[3])
 
     @property
     def covariance(self) -> np.ndarray:
         return self._ekf.P.copy()
 
     def estimate(self) -> Estimate:
-        x = self._ekf.x[:, 0]
+        x = self._xl
         return Estimate(
-            t=self._t, q_wb=self.q_wb, omega_b=self._omega,
-            gyro_bias_b=(float(x[4]), float(x[5]), float(x[6])),
+            t=self._t, q_wb=(x[0], x[1], x[2], x[3]), omega_b=self._omega,
+            gyro_bias_b=(x[4], x[5], x[6]),
             health=EstimatorHealth(converged=self._good_s > 1.0, rejected=self._rejected,
                                    innovation_ratio=self._ratio))

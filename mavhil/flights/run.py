@@ -32,10 +32,12 @@ and HEARTBEAT modes as the ground station receives them.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import select
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -103,6 +105,9 @@ class FlightResult:
     motor_cuts: int
     plant_events: list  # (t, kind, text)
     setpoints: int
+    # s, per setpoint: plant time its bytes reached the plant − the sample time it answers
+    # (real time only: the stack's own part of the loop, no radio, no 1 ms physics step)
+    arrival_latencies: list = field(default_factory=list)
 
     @property
     def realtime_factor(self) -> float:
@@ -243,13 +248,16 @@ def _pair(a: Link, b: Link) -> None:
 class ScriptedGcs:
     """Plays the timeline at plant time. ``turn(t, k)`` once per frame: fire the events due,
     advance ramps, send MANUAL_CONTROL (every ``period_frames`` frames or when an event fired;
-    HEARTBEAT at 1 Hz) and the attitude target being streamed, then PARAM_REQUEST_READ, and
-    ``sync(n)`` — return once the companion has handled all of it (n PARAM_VALUE replies)."""
+    HEARTBEAT at 1 Hz) and the attitude target being streamed, then (``request_sync``, over
+    sockets) PARAM_REQUEST_READ, all in one datagram, and ``sync(n)`` — return once the
+    companion has handled all of it (n PARAM_VALUE replies). In-process the sync is a direct
+    call of the companion, so no request is needed (it changes nothing in the companion)."""
 
     def __init__(self, scenario: Scenario, link: Link, sync, log: FlightLog,
-                 period_frames: int = 2):
+                 period_frames: int = 2, request_sync: bool = True):
         self.scenario, self.link, self.sync, self.log = scenario, link, sync, log
         self.period = period_frames
+        self.request_sync = request_sync
         self.events = list(scenario.timeline)
         self.next_event = 0
         self.stick = dict(zip("xyzr", scenario.initial.pilot))
@@ -295,9 +303,11 @@ class ScriptedGcs:
             msgs.append(mav.set_attitude_target_encode(wire.msec(t), 1, 1, mask, list(q),
                                                        0.0, 0.0, 0.0,
                                                        0.0 if thrust is None else thrust))
-        msgs.append(mav.param_request_read_encode(1, 1, b"", 0))
-        self.link.send_many(msgs)
-        self.sync(1 + (len(self.scenario.companion.params) if k == 0 else 0))
+        if self.request_sync:
+            msgs.append(mav.param_request_read_encode(1, 1, b"", 0))
+        if msgs:
+            self.link.send_many(msgs)
+        self.sync(int(self.request_sync) + (len(self.scenario.companion.params) if k == 0 else 0))
 
     def _fire(self, ev, t: float) -> list:
         mav = self.link.mav
@@ -390,18 +400,28 @@ class _Progress:
 
 def run_scenario(scenario: Scenario, *, in_process: bool = False, tlog_dir: str | None = None,
                  progress: bool = False, gcs_period_frames: int = 2,
-                 clock: str = "lockstep") -> FlightResult:
-    """Fly the scenario once; every socket and thread it opens is closed before it returns.
+                 clock: str = "lockstep", companion_process: bool | None = None) -> FlightResult:
+    """Fly the scenario once; every socket, thread and process it opens is closed (ended)
+    before it returns, also when it fails.
 
     ``clock="realtime"`` (UDP only; for measuring the stack's own latency in real time, e.g.
-    bench/closed_loop.py) paces the plant by the wall clock instead: not deterministic."""
+    bench/closed_loop.py) paces the plant by the wall clock instead: not deterministic.
+    ``companion_process`` (UDP only; default: in real time) runs the companion in a child
+    process, as ``mavhil companion`` runs, so it does not share the plant's GIL: threads in one
+    process take turns, and the plant waiting for the GIL would count in the loop latency.
+    The child's clock is then its own monotonic clock (in real time, plant time runs with it)."""
     if clock not in ("lockstep", "realtime"):
         raise ValueError(f"clock must be lockstep or realtime, got {clock!r}")
     if clock == "realtime" and in_process:
         raise ValueError("an in-process flight runs in lockstep only")
+    if companion_process is None:
+        companion_process = clock == "realtime"
+    if companion_process and in_process:
+        raise ValueError("an in-process flight has no companion process")
     closers: list = []
     try:
-        return _run(scenario, in_process, tlog_dir, progress, gcs_period_frames, closers, clock)
+        return _run(scenario, in_process, tlog_dir, progress, gcs_period_frames, closers, clock,
+                    companion_process)
     finally:
         for c in reversed(closers):
             try:
@@ -410,11 +430,103 @@ def run_scenario(scenario: Scenario, *, in_process: bool = False, tlog_dir: str 
                 pass
 
 
-def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
-         closers: list, clock_kind: str = "lockstep") -> FlightResult:
+def _companion_spec(sc: Scenario, mag_w) -> dict:
+    """What the companion of a scenario is built from (JSON-able, for a child process)."""
+    c = sc.companion
+    return {"airframe": sc.vehicle.airframe, "controller": c.controller,
+            "estimator": c.estimator, "delay_compensation": c.delay_compensation,
+            "motor_gain_estimation": c.motor_gain_estimation, "output": c.output,
+            "mag_w": list(mag_w), "mode": sc.initial.mode, "name": sc.name}
+
+
+def _make_node(spec: dict, vehicle, gcs, wall, nominal=None):
+    """The scenario's CompanionNode (FlightStack and Supervisor) on the given links."""
     from companion.flight import FlightConfig, FlightStack
     from companion.modes import Mode, Supervisor
     from companion.node import CompanionNode
+    from mavhil.airframe import load_airframe
+
+    stack = FlightStack(nominal or load_airframe(spec["airframe"]), FlightConfig(
+        controller=spec["controller"], estimator=spec["estimator"],
+        delay_compensation=spec["delay_compensation"],
+        motor_gain_estimation=spec["motor_gain_estimation"]), mag_w=tuple(spec["mag_w"]))
+    supervisor = Supervisor()
+    if spec["mode"] is not None:
+        supervisor.mode = Mode[spec["mode"]]
+    return CompanionNode(vehicle, gcs, stack, supervisor, output=spec["output"], wall=wall)
+
+
+def _companion_child() -> None:
+    """The companion process of a flight (``companion_process``): argv[1] the JSON spec.
+    Prints ``{"vehicle": port, "gcs": port}`` once its links are open, serves both until its
+    standard input closes (or 600 s of wall time), then prints ``{"compute_us": [...],
+    "setpoints": n}`` and exits."""
+    from mavhil.link import open_link
+
+    spec = json.loads(sys.argv[1])
+    vehicle = open_link("udpin:127.0.0.1:0", source_system=1, source_component=191,
+                        timesync_period_s=None)
+    gcs = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1,
+                    timesync_period_s=None)
+    try:
+        node = _make_node(spec, vehicle, gcs, time.monotonic)
+        print(json.dumps({"vehicle": vehicle.local_address[1], "gcs": gcs.local_address[1]}),
+              flush=True)
+        fds = [vehicle.fileno(), gcs.fileno(), sys.stdin.fileno()]
+        end = time.monotonic() + 600.0
+        while time.monotonic() < end:
+            ready, _, _ = select.select(fds, [], [], 1.0)
+            if fds[2] in ready:  # the parent closed our stdin (or went away): stop
+                break
+            node.service()
+        print(json.dumps({"compute_us": node.stats.compute_us,
+                          "setpoints": node.stats.setpoints}), flush=True)
+    finally:
+        vehicle.close()
+        gcs.close()
+
+
+class _CompanionProcess:
+    """The companion as a child process; ``close()`` ends it (stdin closed, then killed if it
+    has not exited within 5 s) and is safe to call twice."""
+
+    def __init__(self, spec: dict):
+        code = "from mavhil.flights.run import _companion_child; _companion_child()"
+        self.proc = subprocess.Popen([sys.executable, "-c", code, json.dumps(spec)],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.ports = self._line(30.0)
+        self.final: dict | None = None
+
+    def _line(self, timeout: float) -> dict:
+        ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
+        line = self.proc.stdout.readline() if ready else ""
+        if not line:
+            raise FlightError(f"the companion process did not answer in {timeout:g} s "
+                              f"(exit code {self.proc.poll()})")
+        return json.loads(line)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def finish(self) -> dict:
+        """Stop it and return its final report."""
+        self.proc.stdin.close()
+        self.final = self._line(10.0)
+        return self.final
+
+    def close(self) -> None:
+        p = self.proc
+        try:
+            p.communicate(timeout=5.0)  # closes its stdin, drains its stdout, waits
+        except (subprocess.TimeoutExpired, ValueError, OSError):
+            p.kill()
+            p.wait(5.0)
+
+
+def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
+         closers: list, clock_kind: str = "lockstep",
+         companion_process: bool = False) -> FlightResult:
+    from sitl.sensors import SensorConfig
 
     def tlog(role: str) -> str | None:
         if not tlog_dir:
@@ -435,29 +547,35 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
         def keep(link):
             closers.append(link.close)
             return link
+    config = SensorConfig.ideal() if sc.vehicle.sensors == "ideal" else SensorConfig()
+    spec = _companion_spec(sc, config.mag.earth_field())
+    child = None
+    if companion_process:
+        child = _CompanionProcess(spec)
+        closers.append(child.close)
+        ports = child.ports
+    elif not in_process:
         node_vehicle = keep(open_link("udpin:127.0.0.1:0", source_system=1, source_component=191,
                                       tlog=tlog("companion-vehicle"), timesync_period_s=None))
         node_gcs = keep(open_link("udpin:127.0.0.1:0", source_system=1, source_component=1,
                                   tlog=tlog("companion-gcs"), timesync_period_s=None))
-        plant_link = keep(open_link(f"udpout:127.0.0.1:{node_vehicle.local_address[1]}",
+        ports = {"vehicle": node_vehicle.local_address[1], "gcs": node_gcs.local_address[1]}
+    if not in_process:
+        plant_link = keep(open_link(f"udpout:127.0.0.1:{ports['vehicle']}",
                                     source_system=1, source_component=1, tlog=tlog("plant"),
                                     timesync_period_s=None, stats=False))
-        gcs_link = keep(open_link(f"udpout:127.0.0.1:{node_gcs.local_address[1]}",
+        gcs_link = keep(open_link(f"udpout:127.0.0.1:{ports['gcs']}",
                                   source_system=255, source_component=190, tlog=tlog("gcs"),
                                   timesync_period_s=None, stats=False))
 
     rig = build_plant(sc, plant_link.codec)
     ep, plant = rig.endpoint, rig.plant
     c = sc.companion
-    stack = FlightStack(rig.nominal, FlightConfig(
-        controller=c.controller, estimator=c.estimator, delay_compensation=c.delay_compensation,
-        motor_gain_estimation=c.motor_gain_estimation), mag_w=rig.sensor_config.mag.earth_field())
-    supervisor = Supervisor()
-    if sc.initial.mode is not None:
-        supervisor.mode = Mode[sc.initial.mode]
     clock = [0.0]  # the companion's wall clock: plant time, set by the GCS each frame
-    node = CompanionNode(node_vehicle, node_gcs, stack, supervisor, output=c.output,
-                         wall=lambda: clock[0])
+    if child is None:
+        node = _make_node(spec, node_vehicle, node_gcs, lambda: clock[0], rig.nominal)
+    else:  # the child has its own; this one only names the parameters
+        node = _make_node(spec, None, None, time.monotonic, rig.nominal)
     known = set(node.params.names())
     for name, _ in c.params:
         if name not in known:
@@ -474,6 +592,15 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
         def sync(n: int) -> None:
             node.service()
             gcs.record(gcs_link.recv(), clock[0])
+    elif clock_kind == "realtime":
+        # not deterministic anyway: the ground station does not wait for the companion (a
+        # wait would hold the plant's read of the setpoint, and so the measured latency)
+        def sync(n: int) -> None:
+            if errors:
+                raise FlightError(f"companion thread failed: {errors[0]!r}") from errors[0]
+            if child is not None and not child.alive():
+                raise FlightError("the companion process stopped")
+            gcs.record(gcs_link.recv(), clock[0])
     else:
         def sync(n: int) -> None:
             deadline = time.monotonic() + 5.0
@@ -481,15 +608,19 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
             while got < n:
                 if errors:
                     raise FlightError(f"companion thread failed: {errors[0]!r}") from errors[0]
+                if child is not None and not child.alive():
+                    raise FlightError("the companion process stopped")
                 remaining = deadline - time.monotonic()
                 if remaining <= 0.0:
                     raise FlightError("the companion did not answer the ground station in 5 s")
                 got += gcs.record(gcs_link.recv(timeout=min(remaining, 0.5)), clock[0])
 
-    gcs = ScriptedGcs(sc, gcs_link, sync, log, period)
+    gcs = ScriptedGcs(sc, gcs_link, sync, log, period,
+                      request_sync=not in_process and clock_kind == "lockstep")
     server = _flight_server_class()(ep, plant_link, clock=clock_kind,
                                     lockstep_timeout_s=0.0 if in_process else 1.0,
-                                    duration_s=sc.duration_s)
+                                    duration_s=sc.duration_s,
+                                    record_arrivals=clock_kind == "realtime")
     bar = _Progress(sc.name, sc.duration_s, progress)
     frame_index = [0]
     latencies = ep.stats.latencies
@@ -515,7 +646,7 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
     server.on_frame = on_frame
 
     thread = None
-    if not in_process:
+    if not in_process and child is None:
         stop = threading.Event()
         wake_r, wake_w = socket.socketpair()
         closers.append(wake_r.close)
@@ -550,7 +681,14 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
     wall = time.monotonic() - started
     if errors:
         raise FlightError(f"companion thread failed: {errors[0]!r}") from errors[0]
+    if child is not None:
+        final = child.finish()
+        node.stats.compute_us[:] = final["compute_us"]
+        node.stats.setpoints = final["setpoints"]
     up, down = rig.radio.up.stats, rig.radio.down.stats
+    samples = {}
+    for usec, t_arrival in server.stats.arrivals:
+        samples.setdefault(usec, t_arrival)  # the first setpoint answering each sample
     return FlightResult(
         scenario=sc, transport="in-process" if in_process else "udp", log=log, wall_s=wall,
         frames=server.stats.frames, latencies=list(latencies),
@@ -559,4 +697,5 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
         lockstep_timeouts=server.stats.lockstep_timeouts,
         commands_refused=ep.stats.commands_refused, commands_stale=ep.stats.commands_stale,
         motor_cuts=ep.stats.timeouts, plant_events=list(plant.events),
-        setpoints=node.stats.setpoints)
+        setpoints=node.stats.setpoints,
+        arrival_latencies=[t - usec * 1e-6 for usec, t in samples.items()])

@@ -10,6 +10,12 @@ Decoding never raises on bad input: a packet whose CRC fails is counted (``stats
 and the parser resynchronises on the byte after its start marker, as the C library does, so one
 corrupted byte costs one packet, not the rest of the datagram; stray bytes are counted in
 ``stats.junk_bytes``; signing rejections are counted by cause.
+
+Parsing costs more than the rest (pymavlink's ``parse_char``/``decode``, 6–8 µs a message on
+this machine, against ≈ 1 µs of accounting here; ``bench/closed_loop.py``), so a datagram that
+is looked at before it is decoded — the plant's server sees a setpoint when it arrives, the
+endpoint decodes it when the emulated radio delivers it — is parsed once: `Codec.peek` keeps
+its parse and ``decode`` of the same bytes only does the accounting.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ _IFLAG_SIGNED = mavlink2.MAVLINK_IFLAG_SIGNED
 _STX2 = mavlink2.PROTOCOL_MARKER_V2
 _NEW_STREAM_SLACK = 6000 * 1000   # one minute in 10 µs units (spec; pymavlink uses the same)
 _MAX_PASSES = 100_000             # hard bound on parser iterations for one decode() call
+_MAX_PEEKED = 64                  # parses kept for decode(); older ones are forgotten
 
 
 class _Sink:
@@ -87,6 +94,8 @@ class Codec:
             s.sign_outgoing = signing.sign_outgoing
             s.timestamp = signing_timestamp_now(signing.wall_clock)
         self._names = {mid: cls.msgname for mid, cls in mavlink2.mavlink_map.items()}
+        self._peek_parser = None
+        self._peeked: dict[bytes, list] = {}  # datagram -> its CRC-valid messages (peek)
 
     # -- encoding ---------------------------------------------------------------------------
     def encode(self, msg) -> bytes:
@@ -128,6 +137,18 @@ class Codec:
         p = self._parser
         out = []
         now = None
+        if self._peeked and p.buf_index >= len(p.buf):
+            parsed = self._peeked.pop(data if isinstance(data, bytes) else bytes(data), None)
+            if parsed is not None:  # parsed by peek(): the same messages, accounted here
+                for m in parsed:
+                    if self.signing is None or self._accept(m):
+                        if now is None:
+                            now = self.clock()
+                        stats.on_rx(m, now)
+                        if self.tlog is not None:
+                            self.tlog.write(m._msgbuf)
+                        out.append(m)
+                return out
         m = p.parse_char(data)
         for _ in range(_MAX_PASSES):
             if m is None:
@@ -155,6 +176,44 @@ class Codec:
             m = p.parse_char(b"")
         return out
 
+    def peek(self, data) -> list:
+        """The messages that ``decode(data)`` would accept, without decoding: no statistics,
+        no tlog, no signing state changes (signatures are checked, and replays refused
+        against the stream timestamps as they are, without advancing them). For a whole
+        datagram (every packet complete, no stray bytes) the parse is kept, and the next
+        ``decode`` of exactly these bytes reuses it, so a datagram looked at on arrival and
+        decoded on delivery is parsed once. A datagram with bad or partial data is not kept
+        (``decode`` parses it, counting what is wrong); neither is a stream's chunk: use
+        peek on datagrams only."""
+        p = self._peek_parser
+        if p is None:
+            p = self._peek_parser = mavlink2.MAVLink(None, srcSystem=0, srcComponent=0)
+            p.robust_parsing = True
+        raw = []
+        clean = True
+        m = p.parse_char(data)
+        for _ in range(_MAX_PASSES):
+            if m is None:
+                break
+            if m._type == "BAD_DATA" or m._type.startswith("UNKNOWN_"):
+                clean = False
+            else:
+                raw.append(m)
+            m = p.parse_char(b"")
+        if p.buf_index < len(p.buf):  # a partial packet: forget it (datagrams only)
+            clean = False
+            p.buf = bytearray()
+            p.buf_index = 0
+            p.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        if clean and raw:
+            peeked = self._peeked
+            if len(peeked) >= _MAX_PEEKED:  # never decoded (lost by the radio): the oldest
+                del peeked[next(iter(peeked))]
+            peeked[data if isinstance(data, bytes) else bytes(data)] = raw
+        if self.signing is None:
+            return raw
+        return [m for m in raw if self._check(m)[0] == "ok"]
+
     def _resync(self, bad: bytes) -> None:
         """Put back a rejected packet minus its first byte, so parsing restarts right after the
         start marker that turned out false (the C library's behaviour)."""
@@ -164,36 +223,50 @@ class Codec:
         p.buf_index = 0
         p.expected_length = mavlink2.HEADER_LEN_V1 + 2
 
-    def _accept(self, m) -> bool:
-        """Signing checks for a CRC-valid message `m` (module `mavhil.link.signing`)."""
-        stats = self.stats
+    def _check(self, m) -> tuple[str, tuple | None, int]:
+        """Signing verdict for a CRC-valid message `m`, changing nothing: ("ok" | "unsigned" |
+        "unsigned_allowed" | "bad_signature" | "replayed" | "stale_stream", stream key,
+        signature timestamp)."""
         hdr = m._header
         buf = m._msgbuf
         if buf[0] != _STX2 or not (hdr.incompat_flags & _IFLAG_SIGNED):
             if hdr.msgId in self.signing.allow_unsigned:
-                stats.unsigned_allowed += 1
-                return True
-            stats.unsigned_rejected += 1
-            return False
+                return "unsigned_allowed", None, 0
+            return "unsigned", None, 0
         if not verify_signature(self.signing.key, buf):
-            stats.bad_signatures += 1
-            return False
+            return "bad_signature", None, 0
         ts = signature_timestamp(buf)
-        link_id = buf[-13]
-        key = (link_id, hdr.srcSystem, hdr.srcComponent)
+        key = (buf[-13], hdr.srcSystem, hdr.srcComponent)
         last = self.stream_timestamps.get(key)
-        tx = self.mav.signing
         if last is not None:
             if ts <= last:
+                return "replayed", key, ts
+        elif ts + _NEW_STREAM_SLACK < self.mav.signing.timestamp:
+            return "stale_stream", key, ts
+        return "ok", key, ts
+
+    def _accept(self, m) -> bool:
+        """Signing checks for a CRC-valid message `m` (module `mavhil.link.signing`)."""
+        stats = self.stats
+        verdict, key, ts = self._check(m)
+        if verdict == "unsigned_allowed":
+            stats.unsigned_allowed += 1
+            return True
+        if verdict != "ok":
+            if verdict == "unsigned":
+                stats.unsigned_rejected += 1
+            elif verdict == "bad_signature":
+                stats.bad_signatures += 1
+            elif verdict == "replayed":
                 stats.replayed += 1
-                return False
-        elif ts + _NEW_STREAM_SLACK < tx.timestamp:
-            stats.stale_streams += 1
+            else:
+                stats.stale_streams += 1
             return False
         # Only now, with the signature verified, does the timestamp count.
         self.stream_timestamps[key] = ts
+        tx = self.mav.signing
         if ts > tx.timestamp:
             tx.timestamp = ts
         m._signed = True
-        m._link_id = link_id
+        m._link_id = key[0]
         return True

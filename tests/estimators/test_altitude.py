@@ -121,3 +121,23 @@ def test_outlier_gated():
     e, res = run(est, fr, truth, inject)
     assert abs(res[200][0] - 1.0) < 0.1
     assert e.health.rejected >= 1
+
+
+def test_resets_to_the_barometer_when_it_keeps_being_refused():
+    """A gap in the frames while the vehicle fell 6 m: every barometer sample is now a 'χ²
+    outlier'. After 0.5 s of that the filter re-initialises from the barometer; a single outlier
+    (test_outlier_gated) does not."""
+    fr, truth = frames(duration=10.0, tilt=0.0, range_max=0.5)  # barometer only above 0.5 m
+    drop = 6.0
+
+    def inject(i, f):
+        if i < 300:
+            return f
+        p = 101325.0 * (1 - 0.0065 * (truth[i][0] - drop) / 288.15) ** 5.2561
+        return dataclasses.replace(f, baro=dataclasses.replace(f.baro, pressure=p), range=None)
+
+    est = AltitudeEstimator(AltitudeConfig(h0=1.0))  # starts hovering at 1 m
+    _, res = run(est, fr, truth, inject)
+    assert est.resets == 1
+    after = [alt - (h - drop) for alt, _, h, _, _ in res[300 + 40:]]  # 0.8 s after the drop
+    assert max(abs(e) for e in after) < 0.5

@@ -19,12 +19,7 @@ from mavhil.flights.score import score, to_jsonable
 
 # Bundled scenarios whose criteria our controllers do not meet yet (the criteria are the
 # papers'; see each file). Strict: when one starts passing, the test says so.
-KNOWN_FAILING = {
-    "altitude-step": "10 m climb settles in ≈ 5.9 s (paper 3.8 s); PID+EKF on quad-650 "
-                     "rings at ≈ 6° rms after a 0.01 N·m torque pulse",
-    "motor-gain-0.7": "quad-offboard with a 0.7-gain motor flips on take-off (unstable "
-                      "already at 0.85): the motor-gain estimation does not rescue it",
-}
+KNOWN_FAILING: dict[str, str] = {}
 
 BASE = """
 duration_s = 1.0
@@ -206,3 +201,25 @@ def test_fly_list_names_the_bundled_scenarios(capsys):
 def test_to_jsonable_turns_nan_into_null():
     assert json.dumps(to_jsonable({"a": math.nan, "b": (1.0, np.float64(2.0))})) == \
         '{"a": null, "b": [1.0, 2.0]}'
+
+
+def test_a_companion_process_flies_and_is_ended_even_on_failure(monkeypatch):
+    from mavhil.flights import run as run_mod
+    made = []
+    real = run_mod._CompanionProcess
+
+    def spy(spec):
+        made.append(real(spec))
+        return made[-1]
+    monkeypatch.setattr(run_mod, "_CompanionProcess", spy)
+    sc = parse_scenario(tomllib.loads(SHORT), "short.toml")
+    r = run_scenario(sc, companion_process=True)
+    assert len(r.log.t) == 100 and r.setpoints > 0 and r.compute_us
+    assert made[-1].proc.poll() is not None
+    # a failure inside the flight still ends the child
+    monkeypatch.setattr(run_mod.ScriptedGcs, "turn", lambda *a: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        run_scenario(sc, companion_process=True)
+    assert made[-1].proc.poll() is not None
+    with pytest.raises(ValueError):
+        run_scenario(sc, in_process=True, companion_process=True)

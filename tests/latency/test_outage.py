@@ -48,11 +48,10 @@ def test_vehicle_link_outage_triggers_both_failsafes(hover, vehicle_outage):
     assert result.latencies[-1] == pytest.approx(0.04)
 
 
-@pytest.mark.xfail(strict=True, reason="after the 1 s motor cut the vehicle is 5 m lower than "
-                   "the companion's altitude filter predicts (no frames, dt clamped to 0.1 s); "
-                   "the χ² gate then refuses every barometer sample, the estimate stays at the "
-                   "old altitude and ALT_HOLD lets the vehicle fall into the ground")
 def test_vehicle_is_caught_after_a_vehicle_link_outage(hover, vehicle_outage):
+    """After the 1 s motor cut the vehicle is metres below what the companion's altitude filter
+    predicts; the filter resets to the barometer once the gate has refused it for 0.5 s, and
+    ALT_HOLD catches the vehicle."""
     vehicle_outage(T0, T1)
     result = run_scenario(hover(7.0, altitude=20.0, link="latency_ms = 20.0"), in_process=True)
     f = score(result)["flight"]

@@ -155,3 +155,32 @@ def test_unknown_message_ids_are_dropped_and_counted():
     pkt = bytearray(a.encode(att(a.mav)))
     pkt[7:10] = (0xABCDE).to_bytes(3, "little")  # an id the dialect lacks
     assert b.decode(bytes(pkt)) == [] and b.stats.unknown_messages == 1
+
+
+def test_peek_then_decode_parses_once_and_accounts_once(monkeypatch):
+    tx, rx = Codec(1, 1), Codec(0, 0)
+    data = tx.encode(imu(tx.mav)) + tx.encode(att(tx.mav))
+    seen = rx.peek(data)
+    assert [m.get_type() for m in seen] == ["HIGHRES_IMU", "ATTITUDE_QUATERNION"]
+    assert rx.stats.packets_in == 0 and rx.stats.bytes_in == 0  # a look changes nothing
+    calls = []
+    real = rx._parser.parse_char
+    monkeypatch.setattr(rx._parser, "parse_char", lambda b: calls.append(b) or real(b))
+    got = rx.decode(data)
+    assert got == seen and calls == []  # the peek's parse, reused
+    assert rx.stats.packets_in == 2 and rx.stats.bytes_in == len(data)
+    again = rx.decode(data)  # the same bytes again (a duplicate): parsed as usual
+    assert [m.get_type() for m in again] == ["HIGHRES_IMU", "ATTITUDE_QUATERNION"]
+    assert calls and rx.stats.packets_in == 4
+
+
+def test_peek_keeps_no_parse_of_bad_data():
+    tx, rx = Codec(1, 1), Codec(0, 0)
+    good = tx.encode(imu(tx.mav))
+    bad = bytearray(good)
+    bad[20] ^= 0xFF
+    assert rx.peek(bytes(bad)) == [] and not rx._peeked
+    assert rx.peek(good[:-3]) == [] and not rx._peeked  # partial: forgotten, not kept
+    assert [m.get_type() for m in rx.peek(good)] == ["HIGHRES_IMU"]
+    assert rx.decode(bytes(bad)) == [] and rx.stats.crc_errors == 1
+    assert [m.get_type() for m in rx.decode(good)] == ["HIGHRES_IMU"]

@@ -182,3 +182,16 @@ def test_our_timestamp_follows_the_newest_accepted(pair):
     assert rx.mav.signing.timestamp >= signature_timestamp(pkt)
     out = hb(rx)
     assert signature_timestamp(out) >= signature_timestamp(pkt)
+
+
+def test_peek_checks_signatures_without_advancing_the_stream(pair):
+    tx, rx = pair
+    pkt = hb(tx)
+    assert [m.get_type() for m in rx.peek(pkt)] == ["HEARTBEAT"]
+    assert rx.peek(pkt)  # looked at twice: still new, nothing recorded
+    assert rx.stream_timestamps == {} and rx.stats.replayed == 0
+    assert [m.get_type() for m in rx.decode(pkt)] == ["HEARTBEAT"]
+    assert rx.peek(pkt) == []  # now a replay, refused by the look as by decode
+    assert rx.decode(pkt) == [] and rx.stats.replayed == 1
+    forged = Codec(1, 1, signing(OTHER))
+    assert rx.peek(hb(forged)) == [] and rx.stats.bad_signatures == 0

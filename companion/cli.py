@@ -56,8 +56,9 @@ def build(s: dict):
 
     airframe = load_airframe(s["airframe"])
     if airframe.tilting:  # fully actuated: backstepping pose control, nonlinear allocation
-        from companion.trirotor import TriRotorStack
-        stack = TriRotorStack(airframe)
+        from companion.trirotor import TriRotorStack, pose_law
+        law = s["controller"] if s["controller"] in ("backstepping", "pid") else "backstepping"
+        stack = TriRotorStack(airframe, law=pose_law(law, airframe))
     else:
         config = FlightConfig(controller=s["controller"], estimator=s["estimator"],
                               delay_compensation=bool(s["delay_compensation"]))

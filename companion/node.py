@@ -91,7 +91,7 @@ class CompanionNode:
         table, stack, sup = ParamTable(), self.stack, self.supervisor
         prefix = {"PidController": "PID", "TiltPdController": "TPD",
                   "NonlinearController": "NL", "BacksteppingController": "BS",
-                  "LqrController": "LQR"}[type(stack.law).__name__]
+                  "LqrController": "LQR", "PidPoseController": "PPID"}[type(stack.law).__name__]
 
         def set_law(gains):
             stack.law = type(stack.law)(gains)

@@ -5,7 +5,10 @@ translates. Per radio frame:
 
     estimate = estimator.update(frame)                        (position needs GPS: nav EKF)
     pose_d   = trajectory(t) or a held pose                   PoseSetpoint, NED
-    wrench   = backstepping eq. (11) attitude + eq. (12) position  → [X Y Z L M N]
+    wrench   = law.update(estimate, pose_d, dt)              → [X Y Z L M N]
+               (default: backstepping eq. (11) attitude + eq. (12) position; or the study's
+               comparison PID, companion/control/pid_pose.py: any pose law with
+               ``update(estimate, PoseSetpoint, dt) -> Wrench``, ``reset()`` and ``gains``)
     F_i, δ_i = nonlinear allocation eq. (14–17)
     u_i      = f_mot⁻¹(√(F_i / k_T) / a, V_batt),   tilt_i = δ_i mapped onto [−1, 1]
 
@@ -16,7 +19,7 @@ HIL_ACTUATOR_CONTROLS expects for a tilting airframe (motors, then tilt servos).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Callable, Protocol
 
 from companion.allocation import TriRotorAllocation
 from companion.control import (AttitudeSetpoint, BacksteppingController, BacksteppingGains,
@@ -28,9 +31,19 @@ from mavhil.airframe import Airframe
 from mavhil.geometry import IDENTITY
 from mavhil.measurements import SensorFrame
 
-__all__ = ["TriRotorStack", "TriRotorConfig"]
+__all__ = ["TriRotorStack", "TriRotorConfig", "PoseLaw"]
 
 Trajectory = Callable[[float], PoseSetpoint]
+
+
+class PoseLaw(Protocol):
+    """A full-pose control law: the six-vector wrench for a PoseSetpoint."""
+
+    gains: object
+
+    def update(self, estimate: Estimate, setpoint: PoseSetpoint, dt: float) -> Wrench: ...
+
+    def reset(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -45,13 +58,15 @@ class TriRotorStack:
     airframe: Airframe
     config: TriRotorConfig = field(default_factory=TriRotorConfig)
     trajectory: Trajectory | None = None  # plant time → pose; None: hold where the mode began
+    law: PoseLaw | None = None  # None: BacksteppingController sized for the airframe
 
     def __post_init__(self) -> None:
         af = self.airframe
         if af.tilt is None:
             raise ValueError(f"airframe {af.name}: not a tilting airframe")
         self.estimator = self._estimator(self.config.estimator)
-        self.law = BacksteppingController(BacksteppingGains(inertia=af.inertia, mass=af.mass))
+        if self.law is None:
+            self.law = BacksteppingController(BacksteppingGains(inertia=af.inertia, mass=af.mass))
         self.allocation = TriRotorAllocation(af)
         self.latency = 0.0
         self._hold: PoseSetpoint | None = None
@@ -110,3 +125,20 @@ class TriRotorStack:
 
     def level(self) -> PoseSetpoint:
         return PoseSetpoint(q_d=IDENTITY)
+
+
+POSE_LAWS = ("backstepping", "pid")
+
+
+def pose_law(name: str, airframe: Airframe):
+    """The tri-rotor's pose law by name: backstepping (eq. 11–12) or the study's comparison
+    PID, with gains matched to backstepping's near hover (companion/control/pid_pose.py)."""
+    from companion.control.pid_pose import PidPoseController, PidPoseGains
+    gains = BacksteppingGains(inertia=airframe.inertia, mass=airframe.mass)
+    if name == "backstepping":
+        return BacksteppingController(gains)
+    if name == "pid":
+        return PidPoseController(PidPoseGains.matching(airframe.mass, airframe.inertia,
+                                                       gains.c_att, gains.c_pos))
+    raise ValueError(f"the tri-rotor flies {' or '.join(POSE_LAWS)}, not {name!r}")
+

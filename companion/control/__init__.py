@@ -12,13 +12,14 @@ from companion.control.base import (AltitudeSetpoint, AttitudeSetpoint, PoseSetp
 from companion.control.lqr import LqrController, LqrGains
 from companion.control.nonlinear import NonlinearController, NonlinearGains
 from companion.control.pid import PidAxis, PidController, PidGains
+from companion.control.pid_pose import PidPoseController, PidPoseGains
 from companion.control.pilot import PilotGains, PilotInput, PilotTilt, pilot_attitude, stick_to_tilt
 from companion.control.position import PositionController, PositionGains, thrust_to_attitude
 from companion.control.tilt_pd import TiltPdController, TiltPdGains
 
 __all__ = [
     "Wrench", "AttitudeSetpoint", "AltitudeSetpoint", "PositionSetpoint", "PoseSetpoint",
-    "PidAxis", "PidGains", "PidController",
+    "PidAxis", "PidGains", "PidController", "PidPoseGains", "PidPoseController",
     "TiltPdGains", "TiltPdController",
     "NonlinearGains", "NonlinearController",
     "BacksteppingGains", "BacksteppingController",

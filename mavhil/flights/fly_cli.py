@@ -25,19 +25,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="no sockets: plant, companion and ground station in one thread")
     p.add_argument("--tlog", metavar="DIR", default=None,
                    help="keep the MAVLink logs of every link in DIR")
+    p.add_argument("--controller", metavar="LAW", default=None,
+                   help="fly the scenario with another control law (the tri-rotor: "
+                        "backstepping | pid; a quadrotor: its attitude laws)")
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="draw attitude, altitude, motors, latency and the path (matplotlib)")
 
 
 def run(args: argparse.Namespace) -> int:
     from mavhil.flights.run import run_scenario
-    from mavhil.flights.scenario import bundled_scenarios, load_scenario
+    from mavhil.flights.scenario import bundled_scenarios, load_scenario, with_controller
     from mavhil.flights.score import score, summary_table, to_jsonable
 
     if args.list:
         for name in bundled_scenarios():
             sc = load_scenario(name)
-            print(f"{name:<22} {sc.duration_s:>5g} s  {sc.description}")
+            print(f"{name:<24} {sc.duration_s:>5g} s  {sc.description}")
         return 0
     if not args.scenario:
         print("mavhil fly: give a SCENARIO (file or bundled name) or --list", file=sys.stderr)
@@ -45,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         _matplotlib()  # fail before flying, not after
     sc = load_scenario(args.scenario)
+    if getattr(args, "controller", None):
+        sc = with_controller(sc, args.controller)
     result = run_scenario(sc, in_process=args.in_process, tlog_dir=args.tlog,
                           progress=sys.stderr.isatty())
     report = score(result)

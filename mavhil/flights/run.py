@@ -6,7 +6,9 @@ The real pieces, wired as the programs wire them:
   initial state and model errors: the plant's mass and inertia are scaled, the companion flies
   the nominal airframe), ``SensorSuite``, ``Radio`` and ``PlantEndpoint`` driven by
   ``sitl.server.SitlServer`` on its lockstep clock;
-- the companion: ``companion.node.CompanionNode`` around a ``FlightStack`` and ``Supervisor``;
+- the companion: ``companion.node.CompanionNode`` around a ``FlightStack`` and ``Supervisor``
+  (for a tilting airframe a ``companion.trirotor.TriRotorStack``: the scenario's pose law,
+  backstepping or the study's comparison PID, tracking its ``[trajectory]``);
 - the ground station: :class:`ScriptedGcs`, a MAVLink 2 peer (sysid 255, component 190) that
   plays the scenario's timeline.
 
@@ -42,7 +44,7 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -143,7 +145,7 @@ def build_plant(scenario: Scenario, codec: Codec) -> PlantRig:
     frame = replace(nominal, mass=nominal.mass * v.mass_scale,
                     inertia=tuple(i * s for i, s in zip(nominal.inertia, v.inertia_scale)))
     rng_sensors, rng_radio, rng_wind = np.random.default_rng(scenario.seed).spawn(3)
-    config = SensorConfig.ideal() if v.sensors == "ideal" else SensorConfig()
+    config = sensor_config(v)
     sensors = SensorSuite(frame, config, rng_sensors, 1.0 / v.physics_rate)
     w = scenario.wind
     wind = {"none": lambda: NoWind(), "constant": lambda: ConstantWind(w.mean),
@@ -175,6 +177,18 @@ def build_plant(scenario: Scenario, codec: Codec) -> PlantRig:
                              EndpointConfig(command_timeout_s=v.command_timeout_s,
                                             frame_rate=scenario.link.rate))
     return PlantRig(plant, endpoint, radio, config, nominal)
+
+
+def sensor_config(v):
+    """The plant's SensorConfig for a scenario's [vehicle]: ideal or realistic, and with
+    ``gps_walk = false`` the GPS position error white noise only (its slow random walk, 0.1 m/√s
+    over 100 s, would otherwise be scored as tracking error by a truth-scored position loop)."""
+    from sitl.sensors import SensorConfig
+
+    config = SensorConfig.ideal() if v.sensors == "ideal" else SensorConfig()
+    if not v.gps_walk:
+        config = replace(config, gps=replace(config.gps, walk_h=0.0, walk_v=0.0))
+    return config
 
 
 def _flight_server_class():
@@ -433,23 +447,47 @@ def run_scenario(scenario: Scenario, *, in_process: bool = False, tlog_dir: str 
 def _companion_spec(sc: Scenario, mag_w) -> dict:
     """What the companion of a scenario is built from (JSON-able, for a child process)."""
     c = sc.companion
+    tr = sc.trajectory
     return {"airframe": sc.vehicle.airframe, "controller": c.controller,
             "estimator": c.estimator, "delay_compensation": c.delay_compensation,
             "motor_gain_estimation": c.motor_gain_estimation, "output": c.output,
-            "mag_w": list(mag_w), "mode": sc.initial.mode, "name": sc.name}
+            "mag_w": list(mag_w), "mode": sc.initial.mode, "name": sc.name,
+            "trajectory": None if tr is None else asdict(tr)}
+
+
+def _trirotor_stack(spec: dict, airframe):
+    """The tilting airframe's TriRotorStack: the pose law named by ``controller``
+    (backstepping eq. 11–12 or the study's comparison PID) tracking the scenario's trajectory
+    in POSITION mode (none: it holds the pose where each mode began)."""
+    from companion.trirotor import TriRotorConfig, TriRotorStack, pose_law
+    from mavhil.flights.trajectory import TrajectorySpec, pose_function
+
+    law = pose_law(spec["controller"], airframe)
+    tr = spec.get("trajectory")
+    trajectory = None
+    if tr is not None:
+        tr = dict(tr, points=tuple(tuple(p) for p in tr["points"]),
+                  semi_axes=tuple(tr["semi_axes"]), position=tuple(tr["position"]))
+        trajectory = pose_function(TrajectorySpec(**tr))
+    return TriRotorStack(airframe, TriRotorConfig(estimator=spec["estimator"]), trajectory, law)
 
 
 def _make_node(spec: dict, vehicle, gcs, wall, nominal=None):
-    """The scenario's CompanionNode (FlightStack and Supervisor) on the given links."""
+    """The scenario's CompanionNode (a FlightStack, or for a tilting airframe a TriRotorStack,
+    and a Supervisor) on the given links."""
     from companion.flight import FlightConfig, FlightStack
     from companion.modes import Mode, Supervisor
     from companion.node import CompanionNode
     from mavhil.airframe import load_airframe
 
-    stack = FlightStack(nominal or load_airframe(spec["airframe"]), FlightConfig(
-        controller=spec["controller"], estimator=spec["estimator"],
-        delay_compensation=spec["delay_compensation"],
-        motor_gain_estimation=spec["motor_gain_estimation"]), mag_w=tuple(spec["mag_w"]))
+    airframe = nominal or load_airframe(spec["airframe"])
+    if airframe.tilting:
+        stack = _trirotor_stack(spec, airframe)
+    else:
+        stack = FlightStack(airframe, FlightConfig(
+            controller=spec["controller"], estimator=spec["estimator"],
+            delay_compensation=spec["delay_compensation"],
+            motor_gain_estimation=spec["motor_gain_estimation"]), mag_w=tuple(spec["mag_w"]))
     supervisor = Supervisor()
     if spec["mode"] is not None:
         supervisor.mode = Mode[spec["mode"]]
@@ -526,8 +564,6 @@ class _CompanionProcess:
 def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
          closers: list, clock_kind: str = "lockstep",
          companion_process: bool = False) -> FlightResult:
-    from sitl.sensors import SensorConfig
-
     def tlog(role: str) -> str | None:
         if not tlog_dir:
             return None
@@ -547,7 +583,7 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
         def keep(link):
             closers.append(link.close)
             return link
-    config = SensorConfig.ideal() if sc.vehicle.sensors == "ideal" else SensorConfig()
+    config = sensor_config(sc.vehicle)
     spec = _companion_spec(sc, config.mag.earth_field())
     child = None
     if companion_process:

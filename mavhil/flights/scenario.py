@@ -22,10 +22,13 @@ Layout (every table optional except ``duration_s``)::
     sensors = "realistic"          # | "ideal"
     physics_rate = 1000.0          # Hz
     command_timeout_s = 0.5
+    gps_walk = true                # false: GPS with white noise only (no slow random walk)
 
     [companion]
-    estimator = "complementary"    # companion.flight.ESTIMATORS
-    controller = "quaternion"      # companion.flight.CONTROLLERS
+    estimator = "complementary"    # companion.flight.ESTIMATORS (tilting airframe: "nav" only,
+                                   #   default "nav")
+    controller = "quaternion"      # companion.flight.CONTROLLERS (tilting airframe: "backstepping"
+                                   #   | "pid", default "backstepping": companion/trirotor.py)
     output = "motors"              # | "attitude"
     delay_compensation = true
     motor_gain_estimation = true
@@ -41,8 +44,16 @@ Layout (every table optional except ``duration_s``)::
     [[disturbance]]                # rectangular pulses (sitl/environment.py Disturbance)
     start = 5.0; duration = 0.2; torque_b = [0.05, 0, 0]; force_b = [0, 0, 0]
 
+    [trajectory]                   # the tilting tri-rotor's reference (mavhil/flights/trajectory.py)
+    kind = "ellipse"               # | "zigzag" | "attitude-hover"
+    start_s = 2.0                  # plant time of τ = 0; before it the start pose is held
+    period_s = 40.0                # 2π/ω, the study's ω = 0.05π rad/s (ellipse, attitude-hover)
+    semi_axes = [0.5, 0.5]         # ellipse: m; altitude = 3.0, altitude_amplitude = 2.0 (m, up)
+    # zigzag: points = [[north, east, up], …] (m), speed = 0.25 (m/s)
+    # attitude-hover: position = [north, east, up] (m), amplitude = 0.08, yaw = 0.08 (rad)
+
     [initial]
-    position = [0, 0, -10]         # m NED (z < 0: airborne)
+    position = [0, 0, -10]         # m NED (z < 0: airborne); default: the trajectory's start
     velocity = [0, 0, 0]           # m/s NED
     attitude_deg = [0, 0, 0]       # roll, pitch, yaw (ZYX)
     tilt_deg = 45.0                # or: a tilt about tilt_axis (body/world horizontal)
@@ -78,21 +89,31 @@ Timeline actions and their fields:
   SET_ATTITUDE_TARGET until ``release`` or the next ``attitude``);
 - ``release`` (stop streaming the attitude target);
 - ``gcs`` (``alive`` = false: the ground station goes silent; true: it talks again).
+
+A tilting airframe (the tri-rotor) is flown by ``companion.trirotor.TriRotorStack``: full pose
+control with the backstepping law or the study's comparison PID, tracking the ``[trajectory]``
+in POSITION mode (in any other mode it holds the pose where the mode began). The bundled
+tri-rotor scenarios start armed in POSITION at the trajectory's start, so the stack tracks from
+the first frame; the trajectory holds its start pose until ``start_s``, where a ``mode``
+POSITION event (a no-op for the supervisor) names the tracking segment.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from mavhil.errors import ConfigError
+from mavhil.flights.trajectory import KINDS as TRAJECTORY_KINDS
+from mavhil.flights.trajectory import TrajectorySpec
 
 __all__ = ["Scenario", "VehicleSpec", "CompanionSpec", "LinkSpec", "ChannelSpec", "WindSpec",
            "PulseSpec", "InitialSpec", "Event", "ScoringSpec", "Criterion", "load_scenario",
-           "bundled_scenarios", "scenario_path", "parse_scenario", "ACTIONS", "MODES"]
+           "bundled_scenarios", "scenario_path", "parse_scenario", "with_controller",
+           "TrajectorySpec", "ACTIONS", "MODES"]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 ACTIONS = ("arm", "disarm", "kill", "takeoff", "land", "mode", "pilot", "ramp", "attitude",
@@ -100,6 +121,9 @@ ACTIONS = ("arm", "disarm", "kill", "takeoff", "land", "mode", "pilot", "ramp", 
 MODES = ("DISARMED", "ATTITUDE", "ALT_HOLD", "VELOCITY", "POSITION", "TAKEOFF", "LAND")
 ESTIMATORS = ("complementary", "ekf", "nav", "ahrs", "truth")  # = companion.flight.ESTIMATORS
 CONTROLLERS = ("pid", "quaternion", "nonlinear", "backstepping", "lqr")
+TILTING_CONTROLLERS = ("backstepping", "pid")  # companion/trirotor.py pose laws
+TILTING_ESTIMATORS = ("nav",)  # the pose laws need a position estimate (GPS, baro)
+MIN_TRAJECTORY_UP = 0.5  # m, the lowest a reference may go (clear of the ground)
 CHANNEL_KEYS = ("latency_ms", "jitter_ms", "loss", "burst_ms", "baud", "corrupt")
 
 
@@ -115,6 +139,7 @@ class VehicleSpec:
     sensors: str = "realistic"
     physics_rate: float = 1000.0
     command_timeout_s: float = 0.5
+    gps_walk: bool = True  # False: the GPS position error is white noise only
 
 
 @dataclass(frozen=True)
@@ -253,6 +278,7 @@ class Scenario:
     timeline: tuple[Event, ...] = ()
     scoring: ScoringSpec = ScoringSpec()
     criteria: tuple[Criterion, ...] = ()
+    trajectory: TrajectorySpec | None = None  # the tilting tri-rotor's reference
 
 
 # ---------------------------------------------------------------- reading
@@ -369,21 +395,33 @@ def _vehicle(r: _Reader) -> VehicleSpec:
         motor_gains=gains,
         sensors=r.text("sensors", "realistic", ("realistic", "ideal")),
         physics_rate=r.number("physics_rate", 1000.0, positive=True),
-        command_timeout_s=r.number("command_timeout_s", 0.5, positive=True))
+        command_timeout_s=r.number("command_timeout_s", 0.5, positive=True),
+        gps_walk=r.boolean("gps_walk", True))
     r.done()
     return spec
 
 
-def _companion(r: _Reader) -> CompanionSpec:
+def _tilting(airframe: str) -> bool:
+    from mavhil.airframe import load_airframe
+    return load_airframe(airframe).tilting
+
+
+def _companion(r: _Reader, tilting: bool = False) -> CompanionSpec:
     p = r.sub("params")
     params = []
     for key in list(p.table):
         params.append((key, p.number(key)))
     p.done()
+    if tilting:  # the tri-rotor's stack: a pose law, a position estimate, motor outputs
+        estimator = r.text("estimator", "nav", TILTING_ESTIMATORS)
+        controller = r.text("controller", "backstepping", TILTING_CONTROLLERS)
+        output = r.text("output", "motors", ("motors",))
+    else:
+        estimator = r.text("estimator", "complementary", ESTIMATORS)
+        controller = r.text("controller", "quaternion", CONTROLLERS)
+        output = r.text("output", "motors", ("motors", "attitude"))
     spec = CompanionSpec(
-        estimator=r.text("estimator", "complementary", ESTIMATORS),
-        controller=r.text("controller", "quaternion", CONTROLLERS),
-        output=r.text("output", "motors", ("motors", "attitude")),
+        estimator=estimator, controller=controller, output=output,
         delay_compensation=r.boolean("delay_compensation", True),
         motor_gain_estimation=r.boolean("motor_gain_estimation", True),
         params=tuple(params))
@@ -445,7 +483,7 @@ def _missing(r: _Reader, key: str):
     raise r.bad(key, "missing")
 
 
-def _initial(r: _Reader) -> InitialSpec:
+def _initial(r: _Reader, position=(0.0, 0.0, 0.0)) -> InitialSpec:
     att = r.vector("attitude_deg", None)
     tilt = r.number("tilt_deg", None, lo=0.0, hi=180.0)
     axis = r.vector("tilt_axis", None)
@@ -468,7 +506,7 @@ def _initial(r: _Reader) -> InitialSpec:
         q = (1.0, 0.0, 0.0, 0.0)
     pilot = r.vector("pilot", (0.0, 0.0, 0.0, 0.0), 4)
     _check_stick(r, "pilot", dict(zip("xyzr", pilot)))
-    spec = InitialSpec(position=r.vector("position", (0.0, 0.0, 0.0)),
+    spec = InitialSpec(position=r.vector("position", tuple(position)),
                        velocity=r.vector("velocity", (0.0, 0.0, 0.0)), q_wb=q,
                        rates=r.vector("rates", (0.0, 0.0, 0.0)),
                        mode=r.text("mode", None, MODES[1:]), pilot=pilot)
@@ -476,6 +514,53 @@ def _initial(r: _Reader) -> InitialSpec:
         raise r.bad("mode", "starting armed needs an airborne start (position z < 0)")
     r.done()
     return spec
+
+
+def _trajectory(r: _Reader) -> TrajectorySpec:
+    """``[trajectory]``: the kind's own parameters only (any other key is unknown), every
+    reference at least MIN_TRAJECTORY_UP above the ground."""
+    if not r.has("kind"):
+        raise r.bad("kind", f"missing (one of {', '.join(TRAJECTORY_KINDS)})")
+    kind = r.text("kind", None, TRAJECTORY_KINDS)
+    d = TrajectorySpec()
+    kw: dict[str, Any] = {"kind": kind, "start_s": r.number("start_s", 0.0, nonneg=True)}
+    if kind in ("ellipse", "attitude-hover"):
+        kw["period_s"] = r.number("period_s", d.period_s, positive=True)
+    if kind == "ellipse":
+        kw["semi_axes"] = r.vector("semi_axes", d.semi_axes, 2)
+        kw["altitude"] = r.number("altitude", d.altitude)
+        kw["altitude_amplitude"] = r.number("altitude_amplitude", d.altitude_amplitude,
+                                            nonneg=True)
+        if kw["altitude"] - kw["altitude_amplitude"] < MIN_TRAJECTORY_UP:
+            raise r.bad("altitude", f"altitude − altitude_amplitude must be ≥ "
+                                    f"{MIN_TRAJECTORY_UP:g} m (clear of the ground), got "
+                                    f"{kw['altitude'] - kw['altitude_amplitude']:g}")
+    elif kind == "zigzag":
+        raw = r.raw("points", None)
+        if raw is None:
+            pts = d.points
+        else:
+            if not isinstance(raw, list) or len(raw) < 2:
+                raise r.bad("points", f"must be a list of at least 2 [north, east, up] points, "
+                                      f"got {raw!r}")
+            pts = tuple(_Reader(r.source, {f"points[{i}]": p}, r.path).vector(f"points[{i}]", None)
+                        for i, p in enumerate(raw))
+        for i, pt in enumerate(pts):
+            if pt[2] < MIN_TRAJECTORY_UP:
+                raise ConfigError(r.source, f"{r.field('points')}[{i}]",
+                                  f"up must be ≥ {MIN_TRAJECTORY_UP:g} m (clear of the ground), "
+                                  f"got {pt[2]:g}")
+        kw["points"] = pts
+        kw["speed"] = r.number("speed", d.speed, positive=True)
+    else:
+        kw["position"] = r.vector("position", d.position)
+        if kw["position"][2] < MIN_TRAJECTORY_UP:
+            raise r.bad("position", f"up must be ≥ {MIN_TRAJECTORY_UP:g} m (clear of the "
+                                    f"ground), got {kw['position'][2]:g}")
+        kw["amplitude"] = r.number("amplitude", d.amplitude, lo=0.0, hi=0.5)
+        kw["yaw"] = r.number("yaw", d.yaw, lo=-math.pi, hi=math.pi)
+    r.done()
+    return TrajectorySpec(**kw)
 
 
 def _check_stick(r: _Reader, key: str, stick: dict) -> None:
@@ -585,15 +670,35 @@ def parse_scenario(data: dict, source: str, default_name: str = "scenario") -> S
     segments = {"start", *names}
     criteria = tuple(_criterion(_Reader(source, c, f"criteria[{i}]"), segments)
                      for i, c in enumerate(crit_raw))
+    vehicle = _vehicle(r.sub("vehicle"))
+    tilting = _tilting(vehicle.airframe)
+    trajectory = None
+    if r.has("trajectory"):
+        if not tilting:
+            raise r.bad("trajectory", f"a trajectory needs a tilting airframe (the tri-rotor); "
+                                      f"{vehicle.airframe} does not tilt")
+        trajectory = _trajectory(r.sub("trajectory"))
+    start = trajectory.start_position() if trajectory is not None else (0.0, 0.0, 0.0)
     scenario = Scenario(
         name=name, source_file=source, duration_s=duration, seed=r.integer("seed", 0),
         description=r.text("description", None) or "", source=r.text("source", None) or "",
-        vehicle=_vehicle(r.sub("vehicle")), companion=_companion(r.sub("companion")),
+        vehicle=vehicle, companion=_companion(r.sub("companion"), tilting),
         link=_link(r.sub("link")), wind=_wind(r.sub("wind")), disturbances=pulses,
-        initial=_initial(r.sub("initial")), timeline=tuple(events),
-        scoring=_scoring(r.sub("scoring")), criteria=criteria)
+        initial=_initial(r.sub("initial"), start), timeline=tuple(events),
+        scoring=_scoring(r.sub("scoring")), criteria=criteria, trajectory=trajectory)
     r.done()
     return scenario
+
+
+def with_controller(scenario: Scenario, controller: str) -> Scenario:
+    """The scenario flown with another control law (``mavhil fly --controller``); the same
+    checks as the file's ``companion.controller``, a ConfigError naming that field."""
+    tilting = _tilting(scenario.vehicle.airframe)
+    choices = TILTING_CONTROLLERS if tilting else CONTROLLERS
+    if controller not in choices:
+        raise ConfigError(scenario.source_file, "companion.controller",
+                          f"must be one of {', '.join(choices)}, got {controller!r}")
+    return replace(scenario, companion=replace(scenario.companion, controller=controller))
 
 
 def scenario_path(name_or_path: str | Path) -> Path:

@@ -14,10 +14,24 @@ per event, named by it). Signals, sampled once per radio frame from ``plant.trut
   segment's start, also ``rise_time_s`` (10 → 90 %) and ``overshoot_pct`` of the tilt projected
   on the target's bearing.
 - ``altitude`` (m, up) against the altitude target (the take-off altitude; the start height
-  of an airborne start; 0 after ``land``): ``rise_time_s`` (10 → 90 % of the step from the
+  of an airborne start; 0 after ``land``; a trajectory's reference height, frame by frame,
+  then without rise time and overshoot): ``rise_time_s`` (10 → 90 % of the step from the
   segment's start), ``settling_time_s`` (within ``max(altitude_band · |step|,
   altitude_band_min_m)``), ``overshoot_pct``, ``steady_state_error_m`` (target − mean of the
   last 0.5 s), ``rms_error_m``, ``max_error_m``.
+
+With a ``[trajectory]`` (the tilting tri-rotor; mavhil/flights/trajectory.py) the tilt target
+is the reference attitude's thrust axis, the altitude target the reference height, and each
+segment also has (truth against the reference at the same plant time):
+
+- ``position``: the distance ``|p − p_ref|`` (m): ``rms_error_m``, ``max_error_m``,
+  ``steady_state_error_m`` (mean over the last 0.5 s), ``rms_horizontal_m``,
+  ``rms_vertical_m``, ``max_vertical_m``;
+- ``attitude``: the rotation angle between the attitude and the reference attitude (deg, yaw
+  included): ``rms_deg``, ``max_deg``; the per-axis ZYX Euler errors to φ_ref, θ_ref, ψ_ref
+  ``roll_max_deg``, ``pitch_max_deg``, ``yaw_max_deg`` (and ``roll_rms_deg``,
+  ``pitch_rms_deg``); and the tilt from level ``tilt_rms_deg``, ``tilt_max_deg`` (for the
+  level-attitude trajectories, the attitude error that matters).
 
 Flight metrics: ``crashed`` (a plant 'crash' event), ``max_tilt_deg`` (airborne),
 ``latency_ms_p50/p99/max`` (every applied setpoint, sample → applied), ``frames_lost`` (radio
@@ -69,9 +83,30 @@ def segments(result: FlightResult) -> list[tuple[str, float, float]]:
     return out
 
 
+def _references(result: FlightResult, t: np.ndarray):
+    """The trajectory's reference at each frame: positions (n × 3, NED), Euler angles (n × 3)
+    and attitudes (n × 4); None without a trajectory."""
+    tr = result.scenario.trajectory
+    if tr is None:
+        return None
+    from mavhil.geometry import euler_to_quat
+    refs = [tr.reference(float(x)) for x in t]
+    p = np.array([r.p_w for r in refs]).reshape(-1, 3)
+    e = np.array([r.euler for r in refs]).reshape(-1, 3)
+    q = np.array([euler_to_quat(*r.euler) for r in refs]).reshape(-1, 4)
+    return p, e, q
+
+
 def _altitude_targets(result: FlightResult, t: np.ndarray) -> np.ndarray:
     sc = result.scenario
     target = np.full(len(t), np.nan)
+    refs = _references(result, t) if sc.trajectory is not None else None
+    if refs is not None:  # the reference height, until a kill or disarm
+        target = -refs[0][:, 2]
+        for tf, _, action in result.log.fired:
+            if action in ("kill", "disarm"):
+                target[t >= tf - 1e-9] = np.nan
+        return target
     current = -sc.initial.position[2] if sc.initial.mode is not None else math.nan
     events = {e.name: e for e in sc.timeline}
     changes = [(0.0, current)]
@@ -133,8 +168,13 @@ def score(result: FlightResult) -> dict:
     for k, (stick, att) in enumerate(zip(log.stick, log.attitude_cmd)):
         target_axis[k] = _thrust_axis(att)[0] if att is not None else _pilot_axis(stick[0],
                                                                                 stick[1])
+    refs = _references(result, t)
+    if refs is not None:
+        target_axis = _thrust_axis(refs[2])
     tilt_err = np.degrees(np.arccos(np.clip(np.sum(axis * target_axis, axis=1), -1.0, 1.0)))
     alt_target = _altitude_targets(result, t)
+    if refs is not None:
+        track = _tracking_errors(np.asarray(log.p_w), q, tilt, refs)
     scoring = sc.scoring
 
     segs = {}
@@ -152,7 +192,7 @@ def score(result: FlightResult) -> dict:
             before = target_axis[k0 - 1] if k0 > 0 else np.array([0.0, 0.0, 1.0])
             after = target_axis[np.nonzero(m)[0][-1]]
             step = math.degrees(math.acos(max(-1.0, min(1.0, float(before @ after)))))
-            if step > 1.0:
+            if step > 1.0 and refs is None:  # a step of the target (not a moving reference)
                 horiz = -after[:2]
                 hn = np.linalg.norm(horiz)
                 th_d = math.degrees(math.asin(min(1.0, hn)))
@@ -170,19 +210,22 @@ def score(result: FlightResult) -> dict:
                 rr = float(r[-1])
                 y = alt[m]
                 y0 = float(y[0])
-                err = rr - y
-                dstep = rr - y0
+                moving = refs is not None  # a moving reference: errors per frame, no step
+                err = (r if moving else rr) - y
+                dstep = 0.0 if moving else rr - y0
                 band = max(scoring.altitude_band * abs(dstep), scoring.altitude_band_min_m)
                 a = {"target_m": rr, "start_m": y0,
                      "settling_time_s": _settling(ts, err, band, t0),
                      "steady_state_error_m": float(err[tail].mean()),
                      "rms_error_m": float(np.sqrt(np.mean(err * err))),
                      "max_error_m": float(np.abs(err).max())}
-                if abs(dstep) > band:
+                if not moving and abs(dstep) > band:
                     a["rise_time_s"] = _rise(ts, y, y0, rr)
                     a["overshoot_pct"] = max(0.0, float(np.max((y - rr) * np.sign(dstep))
                                                         / abs(dstep) * 100.0))
                 seg["altitude"] = a
+            if refs is not None:
+                seg.update(_tracking_metrics(track, m, tail))
         segs[name] = seg
 
     airborne = ~np.asarray(log.on_ground, bool)
@@ -208,10 +251,47 @@ def score(result: FlightResult) -> dict:
         checks.append({"metric": c.metric, "value": value, "limit": c.describe(),
                        "passed": c.check(value)})
     return {"scenario": sc.name, "transport": result.transport,
+            "controller": sc.companion.controller,
             "passed": all(ch["passed"] for ch in checks), "criteria": checks,
             "flight": flight, "segments": segs,
             "plant_events": [{"t": te, "kind": k, "text": x} for te, k, x in result.plant_events],
             "texts": [{"t": te, "text": x} for te, _, x in result.log.texts]}
+
+
+def _tracking_errors(p: np.ndarray, q: np.ndarray, tilt: np.ndarray, refs) -> dict:
+    """Per frame: position error vector (m), attitude angle to the reference (deg), Euler
+    errors (deg, wrapped), tilt from level (deg)."""
+    from mavhil.geometry import quat_to_euler
+    p_ref, e_ref, q_ref = refs
+    dp = p - p_ref
+    # angle of q_ref* ⊗ q: 2 acos |⟨q_ref, q⟩|
+    dots = np.abs(np.sum(q * q_ref, axis=1))
+    ang = np.degrees(2.0 * np.arccos(np.clip(dots, -1.0, 1.0)))
+    eul = np.array([quat_to_euler(x) for x in q]).reshape(-1, 3)
+    de = np.degrees((eul - e_ref + np.pi) % (2.0 * np.pi) - np.pi)
+    return {"dp": dp, "angle": ang, "euler": de, "tilt": tilt}
+
+
+def _tracking_metrics(track: dict, m: np.ndarray, tail: np.ndarray) -> dict:
+    def rms(x):
+        return float(np.sqrt(np.mean(np.square(x))))
+
+    dp = track["dp"][m]
+    dist = np.linalg.norm(dp, axis=1)
+    de, ang, tilt = track["euler"][m], track["angle"][m], track["tilt"][m]
+    return {
+        "position": {"rms_error_m": rms(dist), "max_error_m": float(dist.max()),
+                     "steady_state_error_m": float(dist[tail].mean()),
+                     "rms_horizontal_m": rms(np.linalg.norm(dp[:, :2], axis=1)),
+                     "rms_vertical_m": rms(dp[:, 2]),
+                     "max_vertical_m": float(np.abs(dp[:, 2]).max())},
+        "attitude": {"rms_deg": rms(ang), "max_deg": float(ang.max()),
+                     "roll_rms_deg": rms(de[:, 0]), "pitch_rms_deg": rms(de[:, 1]),
+                     "roll_max_deg": float(np.abs(de[:, 0]).max()),
+                     "pitch_max_deg": float(np.abs(de[:, 1]).max()),
+                     "yaw_max_deg": float(np.abs(de[:, 2]).max()),
+                     "tilt_rms_deg": rms(tilt), "tilt_max_deg": float(tilt.max())},
+    }
 
 
 def _lookup(metric: str, flight: dict, segs: dict):
@@ -246,7 +326,8 @@ def _fmt(v) -> str:
 
 def summary_table(report: dict) -> str:
     """The report as text: segments, flight figures, criteria and the verdict."""
-    lines = [f"scenario {report['scenario']} ({report['transport']})", ""]
+    lines = [f"scenario {report['scenario']} ({report['transport']}"
+             + (f", controller {report['controller']})" if report.get("controller") else ")"), ""]
     cols = [("tilt", "settling_time_s", "tilt settle s"), ("tilt", "rise_time_s", "tilt rise s"),
             ("tilt", "overshoot_pct", "tilt OS %"), ("tilt", "rms_deg", "tilt rms°"),
             ("tilt", "max_tilt_deg", "max tilt°"),
@@ -262,6 +343,21 @@ def summary_table(report: dict) -> str:
         for sig, met, _ in cols:
             row += f"{_fmt(seg.get(sig, {}).get(met)):>13}"
         lines.append(row)
+    if any("position" in seg for seg in report["segments"].values()):
+        tcols = [("position", "rms_error_m", "pos rms m"), ("position", "max_error_m", "pos max m"),
+                 ("position", "rms_vertical_m", "vert rms m"),
+                 ("attitude", "rms_deg", "att rms°"), ("attitude", "max_deg", "att max°"),
+                 ("attitude", "roll_max_deg", "roll max°"),
+                 ("attitude", "pitch_max_deg", "pitch max°"),
+                 ("attitude", "yaw_max_deg", "yaw max°"), ("attitude", "tilt_rms_deg", "tilt rms°"),
+                 ("attitude", "tilt_max_deg", "tilt max°")]
+        head = f"{'tracking':<16}{'from s':>7}{'to s':>7}" + "".join(f"{c[2]:>12}" for c in tcols)
+        lines += ["", head, "-" * len(head)]
+        for name, seg in report["segments"].items():
+            row = f"{name[:15]:<16}{seg['t0_s']:>7.2f}{seg['t1_s']:>7.2f}"
+            for sig, met, _ in tcols:
+                row += f"{_fmt(seg.get(sig, {}).get(met)):>12}"
+            lines.append(row)
     f = report["flight"]
     lines += ["", f"crashed {_fmt(f['crashed'])}; max tilt {_fmt(f['max_tilt_deg'])}°; "
               f"final altitude {_fmt(f['final_altitude_m'])} m",

@@ -38,7 +38,7 @@ from mavhil.airframe import G
 
 from companion.control.base import AttitudeSetpoint, PoseSetpoint, Wrench
 from companion.estimate import Estimate
-from mavhil.geometry import quat_to_euler
+from mavhil.geometry import quat_rotate_inv, quat_to_euler
 
 __all__ = ["BacksteppingGains", "BacksteppingController"]
 
@@ -125,12 +125,5 @@ class BacksteppingController:
         # F_b = R(q)ᵀ m (a_d − g e_z)
         m = g.mass
         fw = (m * a[0], m * a[1], m * (a[2] - G))
-        w, x, y, z = estimate.q_wb
-        # rotate world → body: q* ⊗ f ⊗ q
-        tx = 2.0 * (-y * fw[2] + z * fw[1])
-        ty = 2.0 * (-z * fw[0] + x * fw[2])
-        tz = 2.0 * (-x * fw[1] + y * fw[0])
-        fbx = fw[0] + w * tx + (-y * tz + z * ty)
-        fby = fw[1] + w * ty + (-z * tx + x * tz)
-        fbz = fw[2] + w * tz + (-x * ty + y * tx)
+        fbx, fby, fbz = quat_rotate_inv(estimate.q_wb, fw)
         return Wrench(-fbz, mx, my, mz, fbx, fby)

@@ -47,7 +47,7 @@ import math
 from dataclasses import dataclass
 
 from mavhil.airframe import G
-from mavhil.geometry import quat_to_euler
+from mavhil.geometry import quat_rotate_inv, quat_to_euler
 
 from companion.control.base import PoseSetpoint, Wrench
 from companion.estimate import Estimate
@@ -139,12 +139,5 @@ class PidPoseController:
             e = errs[k]
             i = self._integrate(self._i_att, k, g.ki_att[k], e, dt, g.i_max_att[k])
             m[k] = g.kp_att[k] * e + i + g.kd_att[k] * (setpoint.euler_rate_d[k] - rates[k])
-        # F_b = R(q)ᵀ F_w: rotate world → body, q* ⊗ f ⊗ q
-        w, x, y, z = estimate.q_wb
-        tx = 2.0 * (-y * fw[2] + z * fw[1])
-        ty = 2.0 * (-z * fw[0] + x * fw[2])
-        tz = 2.0 * (-x * fw[1] + y * fw[0])
-        fbx = fw[0] + w * tx + (-y * tz + z * ty)
-        fby = fw[1] + w * ty + (-z * tx + x * tz)
-        fbz = fw[2] + w * tz + (-x * ty + y * tx)
+        fbx, fby, fbz = quat_rotate_inv(estimate.q_wb, fw)  # F_b = R(q)ᵀ F_w
         return Wrench(-fbz, m[0], m[1], m[2], fbx, fby)

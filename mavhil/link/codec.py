@@ -141,13 +141,7 @@ class Codec:
             parsed = self._peeked.pop(data if isinstance(data, bytes) else bytes(data), None)
             if parsed is not None:  # parsed by peek(): the same messages, accounted here
                 for m in parsed:
-                    if self.signing is None or self._accept(m):
-                        if now is None:
-                            now = self.clock()
-                        stats.on_rx(m, now)
-                        if self.tlog is not None:
-                            self.tlog.write(m._msgbuf)
-                        out.append(m)
+                    now = self._admit(m, out, now)
                 return out
         m = p.parse_char(data)
         for _ in range(_MAX_PASSES):
@@ -166,13 +160,8 @@ class Codec:
                     self._resync(bytes(m.data))
             elif mtype.startswith("UNKNOWN_"):
                 stats.unknown_messages += 1
-            elif self.signing is None or self._accept(m):
-                if now is None:
-                    now = self.clock()
-                stats.on_rx(m, now)
-                if self.tlog is not None:
-                    self.tlog.write(m._msgbuf)
-                out.append(m)
+            else:
+                now = self._admit(m, out, now)
             m = p.parse_char(b"")
         return out
 
@@ -213,6 +202,18 @@ class Codec:
         if self.signing is None:
             return raw
         return [m for m in raw if self._check(m)[0] == "ok"]
+
+    def _admit(self, m, out: list, now):
+        """Accept a parsed message (signature checked when signing): count it, record it, keep
+        it; returns the receive time, read from the clock once per decode."""
+        if self.signing is None or self._accept(m):
+            if now is None:
+                now = self.clock()
+            self.stats.on_rx(m, now)
+            if self.tlog is not None:
+                self.tlog.write(m._msgbuf)
+            out.append(m)
+        return now
 
     def _resync(self, bad: bytes) -> None:
         """Put back a rejected packet minus its first byte, so parsing restarts right after the

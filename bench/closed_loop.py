@@ -78,8 +78,7 @@ def main() -> None:
     sc = scenario(a.duration_s)
     udp = run_scenario(sc, in_process=False)
     inproc = run_scenario(sc, in_process=True)
-    rt = run_scenario(scenario(a.realtime_s), in_process=False, clock="realtime",
-                      companion_process=True)
+    rt = run_scenario(scenario(a.realtime_s), in_process=False, clock="realtime")
     configured = (sc.link.up.latency_ms + sc.link.down.latency_ms) * 1e-3
     applied = [(x - configured) * 1e3 for x in rt.latencies]
     added = [(x - sc.link.up.latency_ms * 1e-3) * 1e3 for x in rt.arrival_latencies]

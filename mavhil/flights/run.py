@@ -13,19 +13,19 @@ The real pieces, wired as the programs wire them:
   plays the scenario's timeline.
 
 Two transports: **UDP** (loopback, ephemeral ports; the plant and the ground station in the
-calling thread, the companion in a thread of its own) and **in-process** (the same links over
-socket-free memory transports, everything in the calling thread: the plant's read of its link
-runs the companion on what it was sent). Both are deterministic under the seed and give the
-same truth (tests/flights/test_determinism.py), because:
+calling process, the companion in a child process driven step by step, with the plant running
+ahead of it by the down link's latency: mavhil/flights/pipeline.py) and **in-process** (the
+same links over socket-free memory transports, everything in the calling thread: the plant's
+read of its link runs the companion on what it was sent). Both are deterministic under the seed
+and give the same flight (tests/flights/test_flights.py), because:
 
 - the companion's clock (``CompanionNode(wall=…)``) is plant time: the ground station sets it
   to ``t_k`` at each frame ``k`` before it talks, so every failsafe timer counts plant time and
   a lockstep flight never looks silent;
 - the ground station acts at frame boundaries of plant time (its events fire at the first frame
-  with ``t_k ≥ t``; MANUAL_CONTROL every ``gcs_period_frames`` frames, HEARTBEAT at 1 Hz) and
-  ends each turn with a PARAM_REQUEST_READ, waiting for its PARAM_VALUE: the companion handles
-  the ground station's messages before the frame's sensor data reaches it, in both transports;
-- over UDP a lock keeps the clock from moving while the companion is handling a message.
+  with ``t_k ≥ t``; MANUAL_CONTROL every ``gcs_period_frames`` frames, HEARTBEAT at 1 Hz), and
+  the companion handles what it sent before the sensor data the plant delivers next, in both
+  transports.
 
 Truth is recorded from ``plant.truth()`` at every frame (exact floats: HIL_STATE_QUATERNION
 rounds to float32 and millimetres), the companion's ATTITUDE_TARGET, STATUSTEXT, COMMAND_ACK
@@ -41,7 +41,6 @@ import select
 import socket
 import subprocess
 import sys
-import threading
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, field, replace
@@ -51,6 +50,7 @@ import numpy as np
 
 from mavhil import wire
 from mavhil.errors import ConfigError
+from mavhil.flights.pipeline import CompanionChild, Gate, pipelined_server_class
 from mavhil.flights.scenario import Scenario
 from mavhil.link import Codec, Link, LinkStats, Timesync, TlogWriter, open_link, parse_address
 from mavhil.link.transport import Transport
@@ -262,16 +262,14 @@ def _pair(a: Link, b: Link) -> None:
 class ScriptedGcs:
     """Plays the timeline at plant time. ``turn(t, k)`` once per frame: fire the events due,
     advance ramps, send MANUAL_CONTROL (every ``period_frames`` frames or when an event fired;
-    HEARTBEAT at 1 Hz) and the attitude target being streamed, then (``request_sync``, over
-    sockets) PARAM_REQUEST_READ, all in one datagram, and ``sync(n)`` — return once the
-    companion has handled all of it (n PARAM_VALUE replies). In-process the sync is a direct
-    call of the companion, so no request is needed (it changes nothing in the companion)."""
+    HEARTBEAT at 1 Hz) and the attitude target being streamed, all in one datagram, then
+    ``sync()``: the companion handles it before anything the plant sends next (in-process a
+    direct call; over UDP a step of the driven child, mavhil/flights/pipeline.py)."""
 
     def __init__(self, scenario: Scenario, link: Link, sync, log: FlightLog,
-                 period_frames: int = 2, request_sync: bool = True):
+                 period_frames: int = 2):
         self.scenario, self.link, self.sync, self.log = scenario, link, sync, log
         self.period = period_frames
-        self.request_sync = request_sync
         self.events = list(scenario.timeline)
         self.next_event = 0
         self.stick = dict(zip("xyzr", scenario.initial.pilot))
@@ -317,11 +315,9 @@ class ScriptedGcs:
             msgs.append(mav.set_attitude_target_encode(wire.msec(t), 1, 1, mask, list(q),
                                                        0.0, 0.0, 0.0,
                                                        0.0 if thrust is None else thrust))
-        if self.request_sync:
-            msgs.append(mav.param_request_read_encode(1, 1, b"", 0))
         if msgs:
             self.link.send_many(msgs)
-        self.sync(int(self.request_sync) + (len(self.scenario.companion.params) if k == 0 else 0))
+        self.sync()
 
     def _fire(self, ev, t: float) -> list:
         mav = self.link.mav
@@ -414,28 +410,23 @@ class _Progress:
 
 def run_scenario(scenario: Scenario, *, in_process: bool = False, tlog_dir: str | None = None,
                  progress: bool = False, gcs_period_frames: int = 2,
-                 clock: str = "lockstep", companion_process: bool | None = None) -> FlightResult:
-    """Fly the scenario once; every socket, thread and process it opens is closed (ended)
-    before it returns, also when it fails.
+                 clock: str = "lockstep") -> FlightResult:
+    """Fly the scenario once; every socket and process it opens is closed (ended) before it
+    returns, also when it fails.
 
+    Over UDP the companion runs in a child process. In lockstep (the default) the child is
+    driven step by step and the plant runs ahead of it by the down link's latency
+    (mavhil/flights/pipeline.py): the same flight as in-process, on two cores.
     ``clock="realtime"`` (UDP only; for measuring the stack's own latency in real time, e.g.
-    bench/closed_loop.py) paces the plant by the wall clock instead: not deterministic.
-    ``companion_process`` (UDP only; default: in real time) runs the companion in a child
-    process, as ``mavhil companion`` runs, so it does not share the plant's GIL: threads in one
-    process take turns, and the plant waiting for the GIL would count in the loop latency.
-    The child's clock is then its own monotonic clock (in real time, plant time runs with it)."""
+    bench/closed_loop.py) paces the plant by the wall clock instead, and the child serves its
+    sockets as ``mavhil companion`` does, on its own monotonic clock: not deterministic."""
     if clock not in ("lockstep", "realtime"):
         raise ValueError(f"clock must be lockstep or realtime, got {clock!r}")
     if clock == "realtime" and in_process:
         raise ValueError("an in-process flight runs in lockstep only")
-    if companion_process is None:
-        companion_process = clock == "realtime"
-    if companion_process and in_process:
-        raise ValueError("an in-process flight has no companion process")
     closers: list = []
     try:
-        return _run(scenario, in_process, tlog_dir, progress, gcs_period_frames, closers, clock,
-                    companion_process)
+        return _run(scenario, in_process, tlog_dir, progress, gcs_period_frames, closers, clock)
     finally:
         for c in reversed(closers):
             try:
@@ -502,10 +493,11 @@ def _companion_child() -> None:
     from mavhil.link import open_link
 
     spec = json.loads(sys.argv[1])
+    tlogs = spec.get("tlogs", {})
     vehicle = open_link("udpin:127.0.0.1:0", source_system=1, source_component=191,
-                        timesync_period_s=None)
+                        timesync_period_s=None, tlog=tlogs.get("vehicle"))
     gcs = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1,
-                    timesync_period_s=None)
+                    timesync_period_s=None, tlog=tlogs.get("gcs"))
     try:
         node = _make_node(spec, vehicle, gcs, time.monotonic)
         print(json.dumps({"vehicle": vehicle.local_address[1], "gcs": gcs.local_address[1]}),
@@ -562,41 +554,36 @@ class _CompanionProcess:
 
 
 def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
-         closers: list, clock_kind: str = "lockstep",
-         companion_process: bool = False) -> FlightResult:
+         closers: list, clock_kind: str = "lockstep") -> FlightResult:
     def tlog(role: str) -> str | None:
         if not tlog_dir:
             return None
         Path(tlog_dir).mkdir(parents=True, exist_ok=True)
         return os.path.join(tlog_dir, f"{sc.name}.{role}.tlog")
 
+    def keep(link):
+        closers.append(link.close)
+        return link
+
+    config = sensor_config(sc.vehicle)
+    spec = _companion_spec(sc, config.mag.earth_field())
+    spec["tlogs"] = {role: path for role in ("vehicle", "gcs")
+                     if (path := tlog(f"companion-{role}")) is not None}
+    child = None
     if in_process:
         plant_link = _memory_link("plant", 1, 1, tlog("plant"))
         node_vehicle = _memory_link("companion-vehicle", 1, 191, tlog("companion-vehicle"))
         node_gcs = _memory_link("companion-gcs", 1, 1, tlog("companion-gcs"))
         gcs_link = _memory_link("gcs", 255, 190, tlog("gcs"))
-        links = [plant_link, node_vehicle, node_gcs, gcs_link]
-        closers.extend(link.close for link in links)
+        for link in (plant_link, node_vehicle, node_gcs, gcs_link):
+            keep(link)
         _pair(plant_link, node_vehicle)
         _pair(node_gcs, gcs_link)
     else:
-        def keep(link):
-            closers.append(link.close)
-            return link
-    config = sensor_config(sc.vehicle)
-    spec = _companion_spec(sc, config.mag.earth_field())
-    child = None
-    if companion_process:
-        child = _CompanionProcess(spec)
+        child = (CompanionChild(spec, FlightError) if clock_kind == "lockstep"
+                 else _CompanionProcess(spec))
         closers.append(child.close)
         ports = child.ports
-    elif not in_process:
-        node_vehicle = keep(open_link("udpin:127.0.0.1:0", source_system=1, source_component=191,
-                                      tlog=tlog("companion-vehicle"), timesync_period_s=None))
-        node_gcs = keep(open_link("udpin:127.0.0.1:0", source_system=1, source_component=1,
-                                  tlog=tlog("companion-gcs"), timesync_period_s=None))
-        ports = {"vehicle": node_vehicle.local_address[1], "gcs": node_gcs.local_address[1]}
-    if not in_process:
         plant_link = keep(open_link(f"udpout:127.0.0.1:{ports['vehicle']}",
                                     source_system=1, source_component=1, tlog=tlog("plant"),
                                     timesync_period_s=None, stats=False))
@@ -606,57 +593,51 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
 
     rig = build_plant(sc, plant_link.codec)
     ep, plant = rig.endpoint, rig.plant
-    c = sc.companion
     clock = [0.0]  # the companion's wall clock: plant time, set by the GCS each frame
-    if child is None:
+    if in_process:
         node = _make_node(spec, node_vehicle, node_gcs, lambda: clock[0], rig.nominal)
     else:  # the child has its own; this one only names the parameters
         node = _make_node(spec, None, None, time.monotonic, rig.nominal)
     known = set(node.params.names())
-    for name, _ in c.params:
+    for name, _ in sc.companion.params:
         if name not in known:
             raise ConfigError(sc.source_file, f"companion.params.{name}",
                               f"unknown parameter (known: {', '.join(sorted(known))})")
 
     log = FlightLog()
-    lock = threading.Lock()
-    errors: list[BaseException] = []
-
+    server_class = _flight_server_class()
     if in_process:
         plant_link.transport.pump = node.service
 
-        def sync(n: int) -> None:
+        def sync() -> None:
             node.service()
             gcs.record(gcs_link.recv(), clock[0])
     elif clock_kind == "realtime":
         # not deterministic anyway: the ground station does not wait for the companion (a
         # wait would hold the plant's read of the setpoint, and so the measured latency)
-        def sync(n: int) -> None:
-            if errors:
-                raise FlightError(f"companion thread failed: {errors[0]!r}") from errors[0]
-            if child is not None and not child.alive():
+        def sync() -> None:
+            if not child.alive():
                 raise FlightError("the companion process stopped")
             gcs.record(gcs_link.recv(), clock[0])
     else:
-        def sync(n: int) -> None:
-            deadline = time.monotonic() + 5.0
-            got = 0
-            while got < n:
-                if errors:
-                    raise FlightError(f"companion thread failed: {errors[0]!r}") from errors[0]
-                if child is not None and not child.alive():
-                    raise FlightError("the companion process stopped")
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    raise FlightError("the companion did not answer the ground station in 5 s")
-                got += gcs.record(gcs_link.recv(timeout=min(remaining, 0.5)), clock[0])
+        server_class = pipelined_server_class(server_class)
 
-    gcs = ScriptedGcs(sc, gcs_link, sync, log, period,
-                      request_sync=not in_process and clock_kind == "lockstep")
-    server = _flight_server_class()(ep, plant_link, clock=clock_kind,
-                                    lockstep_timeout_s=0.0 if in_process else 1.0,
-                                    duration_s=sc.duration_s,
-                                    record_arrivals=clock_kind == "realtime")
+        def sync() -> None:
+            server.gcs_step()
+
+    gcs = ScriptedGcs(sc, gcs_link, sync, log, period)
+    server = server_class(ep, plant_link, clock=clock_kind, lockstep_timeout_s=0.0,
+                          duration_s=sc.duration_s, record_arrivals=clock_kind == "realtime")
+    if child is not None and clock_kind == "lockstep":
+        server.child = child
+        server.companion_clock = lambda: clock[0]
+        plant_link.transport = server.vehicle_gate = Gate(plant_link.transport)
+        gcs_link.transport = server.gcs_gate = Gate(gcs_link.transport)
+
+        def record_gcs(chunks: list, t: float) -> None:
+            decode = gcs_link.codec.decode
+            gcs.record([m for data in chunks for m in decode(data)], t)
+        server.record_gcs = record_gcs
     bar = _Progress(sc.name, sc.duration_s, progress)
     frame_index = [0]
     latencies = ep.stats.latencies
@@ -673,50 +654,18 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
         log.on_ground.append(tr.on_ground)
         k = frame_index[0]
         frame_index[0] = k + 1
-        with lock:
-            clock[0] = tr.t
+        clock[0] = tr.t
         gcs.turn(tr.t, k)
         if k % 50 == 0:
             bar.update(tr.t)
 
     server.on_frame = on_frame
-
-    thread = None
-    if not in_process and child is None:
-        stop = threading.Event()
-        wake_r, wake_w = socket.socketpair()
-        closers.append(wake_r.close)
-        closers.append(wake_w.close)
-
-        def companion() -> None:
-            fds = [node_vehicle.fileno(), node_gcs.fileno(), wake_r.fileno()]
-            try:
-                while not stop.is_set():
-                    select.select(fds, [], [], 1.0)
-                    if stop.is_set():
-                        return
-                    with lock:
-                        node.service()
-            except BaseException as exc:  # reported by the plant side
-                errors.append(exc)
-
-        thread = threading.Thread(target=companion, name="mavhil-fly-companion", daemon=True)
-
-        def stop_thread() -> None:
-            stop.set()
-            wake_w.send(b"x")
-            thread.join(5.0)
-        thread.start()
-        closers.append(stop_thread)
-
     started = time.monotonic()
     try:
         server.run()
     finally:
         bar.close()
     wall = time.monotonic() - started
-    if errors:
-        raise FlightError(f"companion thread failed: {errors[0]!r}") from errors[0]
     if child is not None:
         final = child.finish()
         node.stats.compute_us[:] = final["compute_us"]

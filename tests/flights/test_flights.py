@@ -132,6 +132,11 @@ def test_udp_and_in_process_fly_the_same_truth():
                                    err_msg=name)
     assert a.latencies == b.latencies
     assert a.up_lost == b.up_lost > 0  # the 5 % loss did happen, identically
+    assert a.down_lost == b.down_lost
+    # what the ground station saw, at the same plant times
+    for name in ("texts", "acks", "modes", "targets"):
+        assert getattr(a.log, name) == getattr(b.log, name), name
+    assert a.setpoints == b.setpoints and b.lockstep_timeouts == 0
     # the kill at 1.5 s cut the motors in both
     assert a.log.motors[-1] == (0.0,) * 4
     assert [x[1] for x in a.log.fired] == [x[1] for x in b.log.fired]
@@ -203,23 +208,55 @@ def test_to_jsonable_turns_nan_into_null():
         '{"a": null, "b": [1.0, 2.0]}'
 
 
-def test_a_companion_process_flies_and_is_ended_even_on_failure(monkeypatch):
+def _spy(monkeypatch, name):
     from mavhil.flights import run as run_mod
     made = []
-    real = run_mod._CompanionProcess
+    real = getattr(run_mod, name)
 
-    def spy(spec):
-        made.append(real(spec))
+    def spy(*args):
+        made.append(real(*args))
         return made[-1]
-    monkeypatch.setattr(run_mod, "_CompanionProcess", spy)
+    monkeypatch.setattr(run_mod, name, spy)
+    return made
+
+
+def test_the_lockstep_companion_child_is_ended_even_on_failure(monkeypatch):
+    from mavhil.flights import run as run_mod
+    made = _spy(monkeypatch, "CompanionChild")
     sc = parse_scenario(tomllib.loads(SHORT), "short.toml")
-    r = run_scenario(sc, companion_process=True)
+    r = run_scenario(sc)
     assert len(r.log.t) == 100 and r.setpoints > 0 and r.compute_us
-    assert made[-1].proc.poll() is not None
-    # a failure inside the flight still ends the child
+    assert r.lockstep_timeouts == 0
+    assert not made[-1].proc.is_alive()
     monkeypatch.setattr(run_mod.ScriptedGcs, "turn", lambda *a: 1 / 0)
     with pytest.raises(ZeroDivisionError):
-        run_scenario(sc, companion_process=True)
+        run_scenario(sc)
+    assert not made[-1].proc.is_alive()
+
+
+def test_a_companion_child_that_fails_is_reported_with_its_traceback(monkeypatch):
+    import multiprocessing
+
+    from mavhil.flights import run as run_mod
+    sc = parse_scenario(tomllib.loads(SHORT), "short.toml")
+    real = run_mod._companion_spec
+    monkeypatch.setattr(run_mod, "_companion_spec",
+                        lambda *a: dict(real(*a), controller="no-such-law"))
+    with pytest.raises(run_mod.FlightError, match="no-such-law"):
+        run_scenario(sc)
+    assert multiprocessing.active_children() == []
+
+
+def test_a_real_time_companion_process_flies_and_is_ended_even_on_failure(monkeypatch):
+    from mavhil.flights import run as run_mod
+    made = _spy(monkeypatch, "_CompanionProcess")
+    sc = parse_scenario(tomllib.loads(SHORT), "short.toml")
+    r = run_scenario(sc, clock="realtime")
+    assert len(r.log.t) >= 100 and r.setpoints > 0 and r.compute_us and r.arrival_latencies
+    assert made[-1].proc.poll() is not None
+    monkeypatch.setattr(run_mod.ScriptedGcs, "turn", lambda *a: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        run_scenario(sc, clock="realtime")
     assert made[-1].proc.poll() is not None
     with pytest.raises(ValueError):
-        run_scenario(sc, in_process=True, companion_process=True)
+        run_scenario(sc, in_process=True, clock="realtime")

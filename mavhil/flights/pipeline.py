@@ -1,0 +1,359 @@
+"""A lockstep flight over UDP with the plant and the companion in two processes, overlapped.
+
+In lockstep the plant waits for the setpoint that answers each sensor frame. But a setpoint
+the companion sends at plant time ``T`` enters the down channel at ``T`` and cannot reach the
+plant before ``T + L_down`` (the channel's latency, ``sitl/radio.py``: jitter and the baud limit
+only add). So the plant need not wait at ``T``: it may run its physics up to the last step
+before ``T + L_down`` while the companion computes, then put the setpoint into the channel with
+the time ``T`` it would have had. This is the lookahead of conservative parallel discrete-event
+simulation (Chandy–Misra), and it changes no number: the flight is the same, step for step, as
+the in-process one, only the two programs' work runs on two cores at once.
+
+What keeps it exact:
+
+- **the companion's inputs in order.** The companion (a :class:`CompanionNode`, built as
+  ``run.py`` builds it) runs in a child process that services only when the parent tells it
+  to, one *step* at a time, with the step's clock (plant time, as the in-process flight sets it)
+  and the number of datagrams it must have received on each link by then (the sockets' queues
+  hold datagrams the parent sent ahead, for later steps; a gate holds those back). A step is
+  issued where the in-process flight runs the companion: after a frame's sensor data is
+  delivered, and at each ground-station turn.
+- **its outputs stamped with the reference times.** After each step the child reports how many
+  datagrams it has sent on each link. Datagrams to the plant enter the down channel at the plant
+  time of the first *read point* after their step (where the in-process plant reads its link:
+  each return of ``advance_to``); datagrams to the ground station are recorded with the clock of
+  the ground-station step that follows them, as the in-process ground station records them.
+- **nothing the plant does before ``T + L_down`` depends on them**: the channel's ``send`` is
+  the only call that changes its state, and the sends happen in the same order with the same
+  times. One exception: RADIO_STATUS reports the down channel's losses, so with a lossy or
+  corrupting down link the plant waits for pending setpoints before it samples a frame.
+
+With ``L_down = 0`` nothing overlaps and the parent waits at each read point, as a plain
+lockstep plant does. The parent ↔ child control pipe carries fixed-size records
+(:data:`STEP`, :data:`REPORT`) and one JSON report at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import select
+import struct
+import threading
+import time
+import traceback
+from collections import deque
+
+__all__ = ["CompanionChild", "Gate", "pipelined_server_class"]
+
+#: parent → child: clock [s] (NaN: stop), vehicle datagrams received by then, GCS datagrams
+STEP = struct.Struct("<dII")
+#: child → parent after a step: vehicle datagrams sent so far, GCS datagrams sent so far
+REPORT = struct.Struct("<II")
+WAIT_S = 10.0  # wall time a side may wait for the other before the flight fails
+
+
+class Gate:
+    """A transport wrapper that counts what is written and holds back what is read:
+    ``read()`` returns only datagrams up to the count :meth:`allow` released, after
+    :meth:`fill` has taken them from the socket. Everything else is the wrapped transport's."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.written = 0
+        self.received = 0
+        self._held: deque[bytes] = deque()
+        self._allowed = 0
+        self._taken = 0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def write(self, buf) -> bool:
+        ok = self.inner.write(buf)
+        self.written += bool(ok)
+        return ok
+
+    def fill(self, total: int, deadline: float) -> None:
+        """Read from the socket until ``total`` datagrams have arrived (or raise at deadline)."""
+        while self.received < total:
+            chunks = self.inner.read()
+            if not chunks:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    raise TimeoutError(f"{self.received} of {total} datagrams arrived")
+                select.select([self.inner.fileno()], [], [], remaining)
+                continue
+            self._held.extend(chunks)
+            self.received += len(chunks)
+
+    def allow(self, total: int) -> None:
+        self._allowed = total
+
+    def read(self) -> list[bytes]:
+        n = min(self._allowed - self._taken, len(self._held))
+        self._taken += n
+        return [self._held.popleft() for _ in range(n)]
+
+
+# ---------------------------------------------------------------- the child
+
+
+def _child_main(spec: dict, control, reports) -> None:
+    """The companion process: builds the node, sends its ports, then serves steps."""
+    from mavhil.flights.run import _make_node
+    from mavhil.link import open_link
+
+    tlogs = spec.get("tlogs", {})
+    links = [open_link("udpin:127.0.0.1:0", source_system=1, source_component=c,
+                       timesync_period_s=None, tlog=tlogs.get(role))
+             for role, c in (("vehicle", 191), ("gcs", 1))]
+    try:
+        for link in links:
+            link.transport = Gate(link.transport)
+        vehicle, gcs = links
+        clock = [0.0]
+        node = _make_node(spec, vehicle, gcs, lambda: clock[0])
+        reports.send_bytes(json.dumps({"vehicle": vehicle.local_address[1],
+                                       "gcs": gcs.local_address[1]}).encode())
+        _serve(node, vehicle.transport, gcs.transport, clock, control, reports)
+        reports.send_bytes(json.dumps({"compute_us": node.stats.compute_us,
+                                       "setpoints": node.stats.setpoints}).encode())
+    except BaseException:
+        try:
+            reports.send_bytes(json.dumps({"error": traceback.format_exc()}).encode())
+        except OSError:  # the parent has gone
+            pass
+    finally:
+        for link in links:
+            link.close()
+
+
+def _serve(node, vehicle: Gate, gcs: Gate, clock: list, control, reports) -> None:
+    while True:
+        if not control.poll(WAIT_S * 6):
+            raise TimeoutError("no step from the plant")
+        try:
+            c, n_vehicle, n_gcs = STEP.unpack(control.recv_bytes())
+        except EOFError:  # the parent went away (its flight failed): nothing to report
+            return
+        if math.isnan(c):
+            return
+        deadline = time.monotonic() + WAIT_S
+        vehicle.fill(n_vehicle, deadline)
+        gcs.fill(n_gcs, deadline)
+        vehicle.allow(n_vehicle)
+        gcs.allow(n_gcs)
+        clock[0] = c
+        node.service()
+        reports.send_bytes(REPORT.pack(vehicle.written, gcs.written))
+
+
+class CompanionChild:
+    """The parent's handle on the child: ``step()`` issues a step, ``report()`` waits for the
+    next step's report; ``finish()`` stops it and returns its final figures; ``close()`` ends
+    it (killed if it has not exited within 5 s) and is safe to call twice. Forked when this
+    process has one thread (it then starts at once, with the imports already done), else
+    spawned."""
+
+    def __init__(self, spec: dict, error=RuntimeError):
+        method = "fork" if threading.active_count() == 1 else "spawn"
+        ctx = multiprocessing.get_context(method)
+        self._error = error
+        child_control, self._control = ctx.Pipe(duplex=False)
+        self._reports, child_reports = ctx.Pipe(duplex=False)
+        self.proc = ctx.Process(target=_child_main, args=(spec, child_control, child_reports),
+                                name="mavhil-fly-companion", daemon=True)
+        self.proc.start()
+        child_control.close()
+        child_reports.close()
+        self.issued = 0
+        try:
+            self.ports = self._json(self._recv(30.0))
+        except BaseException:
+            self.close()
+            raise
+        self.reported = 0
+
+    def step(self, clock: float, n_vehicle: int, n_gcs: int) -> None:
+        self._control.send_bytes(STEP.pack(clock, n_vehicle, n_gcs))
+        self.issued += 1
+
+    def report(self) -> tuple[int, int]:
+        """(vehicle datagrams sent, GCS datagrams sent) after the next unreported step."""
+        raw = self._recv(WAIT_S)
+        if len(raw) != REPORT.size:
+            self._json(raw)  # the child's error
+            raise self._error(f"the companion process sent {raw[:60]!r}")
+        self.reported += 1
+        return REPORT.unpack(raw)
+
+    def finish(self) -> dict:
+        while self.reported < self.issued:
+            self.report()
+        self._control.send_bytes(STEP.pack(math.nan, 0, 0))
+        return self._json(self._recv(WAIT_S))
+
+    def _recv(self, timeout: float) -> bytes:
+        if not self._reports.poll(timeout):
+            raise self._error(f"the companion process did not answer in {timeout:g} s "
+                              f"(alive: {self.proc.is_alive()})")
+        try:
+            return self._reports.recv_bytes()
+        except EOFError:
+            raise self._error("the companion process stopped") from None
+
+    def _json(self, raw: bytes) -> dict:
+        try:
+            out = json.loads(raw)
+        except ValueError:
+            raise self._error(f"the companion process sent {raw[:60]!r}") from None
+        if "error" in out:
+            raise self._error(f"the companion process failed:\n{out['error']}")
+        return out
+
+    def close(self) -> None:
+        p = self.proc
+        for pipe in (self._control, self._reports):
+            pipe.close()
+        p.join(5.0)
+        if p.is_alive():
+            p.kill()
+            p.join(5.0)
+
+
+# ---------------------------------------------------------------- the parent's clock
+
+
+class _Group:
+    """The companion's datagrams to the plant that one read point takes: those of the steps
+    issued before it (up to step ``last``), entering the down channel at plant time ``t``;
+    ``anchor`` the time_usec of the frame whose answer the read point waits for."""
+
+    __slots__ = ("t", "last", "anchor")
+
+    def __init__(self, t: float, last: int, anchor: int | None):
+        self.t, self.last, self.anchor = t, last, anchor
+
+
+def pipelined_server_class(base):
+    """A subclass of ``base`` (a SitlServer) whose lockstep clock runs the companion in a
+    :class:`CompanionChild`, overlapped as the module docstring says. Attach ``child``,
+    ``vehicle_gate`` (the plant link's transport, a :class:`Gate`), ``gcs_gate`` (the ground
+    station link's), ``companion_clock`` (the companion's clock, a callable) and ``record_gcs(chunks,
+    clock)`` before ``run()``; ``gcs_step()`` is the ground station's sync."""
+
+    class PipelinedServer(base):
+        child: CompanionChild
+        vehicle_gate: Gate
+        gcs_gate: Gate
+        companion_clock = None
+        record_gcs = None
+
+        def _run_lockstep(self) -> None:
+            ep = self.endpoint
+            down = ep.radio.down.config
+            self._lookahead = down.latency_s
+            lossy = down.loss > 0.0 or down.corrupt > 0.0
+            self._groups: deque[_Group] = deque()
+            self._gcs_steps: deque[tuple[int, float]] = deque()  # (step, clock) unreported
+            self._next_read_step = 0  # the first step a read point has not yet taken
+            self._inserted = 0  # datagrams to the plant put into the down channel
+            self._reported_vehicle = 0
+            period = ep.frame_period
+            k = round(ep.t / period)
+            try:
+                while not self._done():
+                    if lossy:  # RADIO_STATUS counts the down channel's losses
+                        self._collect_all()
+                    self._frame()
+                    k += 1
+                    t_next = k * period
+                    while ep.t < t_next - 1e-9:
+                        deliveries = self._advance(t_next)
+                        for d in deliveries:
+                            self.link.send_bytes(d.data)
+                        if deliveries:
+                            self._step()
+                        self._read_point(deliveries[-1].frame_usec if deliveries else None)
+            finally:
+                self._collect_all()
+
+        # -- steps and read points
+
+        def _step(self) -> None:
+            self.child.step(self.companion_clock(), self.vehicle_gate.written, self.gcs_gate.written)
+
+        def gcs_step(self) -> None:
+            self._gcs_steps.append((self.child.issued, self.companion_clock()))
+            self._step()
+
+        def _read_point(self, anchor: int | None) -> None:
+            """Where the in-process plant reads its link: what the steps issued since the
+            last read point sent enters the down channel at this plant time."""
+            last = self.child.issued - 1
+            if last >= self._next_read_step:
+                self._groups.append(_Group(self.endpoint.t, last, anchor))
+                self._next_read_step = last + 1
+            elif anchor is not None:  # no step, no answer
+                self.stats.lockstep_timeouts += 1
+
+        # -- the plant running ahead
+
+        def _advance(self, t_next: float) -> list:
+            """``advance_to(t_next, stop_at_frame=True)``, stopping short of the time a pending
+            setpoint could be due, to put it into the down channel first."""
+            ep = self.endpoint
+            out = []
+            while True:
+                limit = self._safe_until()
+                if limit is not None and limit < t_next - 1e-9:
+                    if limit <= ep.t + 1e-9:
+                        self._collect(self._groups.popleft())
+                        continue
+                    got = ep.advance_to(limit, stop_at_frame=True)
+                else:
+                    got = ep.advance_to(t_next, stop_at_frame=True)
+                out.extend(got)
+                if ep.t >= t_next - 1e-9 or any(d.frame_usec is not None for d in got):
+                    return out
+
+        def _safe_until(self) -> float | None:
+            """The last physics step before the first pending group could be due."""
+            if not self._groups:
+                return None
+            dt = self.endpoint.plant.dt
+            due = self._groups[0].t + self._lookahead
+            return (math.ceil(due / dt - 1e-6) - 1) * dt
+
+        # -- taking the child's output
+
+        def _collect_all(self) -> None:
+            while self._groups:
+                self._collect(self._groups.popleft())
+
+        def _collect(self, group: _Group) -> None:
+            child = self.child
+            while child.reported <= group.last:
+                step = child.reported
+                n_vehicle, n_gcs = child.report()
+                self._reported_vehicle = n_vehicle
+                if self._gcs_steps and self._gcs_steps[0][0] == step:
+                    _, clock = self._gcs_steps.popleft()
+                    self.record_gcs(self._take(self.gcs_gate, n_gcs), clock)
+            answered = group.anchor is None
+            for data in self._take(self.vehicle_gate, self._reported_vehicle):
+                self.endpoint.receive(data, group.t)
+                if not answered:
+                    answered = self._answered(self._look(data), group.anchor)
+            if not answered:
+                self.stats.lockstep_timeouts += 1
+
+        @staticmethod
+        def _take(gate: Gate, total: int) -> list[bytes]:
+            gate.fill(total, time.monotonic() + WAIT_S)
+            gate.allow(total)
+            return gate.read()
+
+    return PipelinedServer

@@ -1,0 +1,98 @@
+"""The UDP lockstep flight with the companion in a child process, overlapped with the plant
+(mavhil/flights/pipeline.py): the same flight as in-process, with the plant running ahead."""
+
+from __future__ import annotations
+
+import tomllib
+
+from mavhil.flights import run as run_mod
+from mavhil.flights.pipeline import Gate, pipelined_server_class
+from mavhil.flights.run import run_scenario
+from mavhil.flights.scenario import parse_scenario
+
+HOVER = """
+duration_s = 1.2
+seed = 3
+[vehicle]
+airframe = "quad-1250"
+[link]
+{link}
+[initial]
+position = [0, 0, -2]
+mode = "ALT_HOLD"
+pilot = [0, 0, 0.5, 0]
+[[timeline]]
+t = 0.5
+action = "pilot"
+x = 0.3
+"""
+
+
+def hover(link: str):
+    return parse_scenario(tomllib.loads(HOVER.format(link=link)), "hover.toml")
+
+
+class FakeTransport:
+    def __init__(self, chunks):
+        self.chunks = list(chunks)
+        self.sent = []
+        self.kind = "udpout"
+
+    def read(self):
+        out, self.chunks = self.chunks, []
+        return out
+
+    def write(self, buf):
+        self.sent.append(buf)
+        return len(self.sent) != 2  # the second write "fails" (no peer yet)
+
+    def fileno(self):
+        return -1
+
+
+def test_a_gate_releases_only_what_it_is_told_and_counts_what_went_out():
+    inner = FakeTransport([b"a", b"b", b"c"])
+    gate = Gate(inner)
+    gate.fill(2, deadline=0.0)  # all three are there at once: no wait
+    assert gate.received == 3 and gate.read() == []
+    gate.allow(2)
+    assert gate.read() == [b"a", b"b"] and gate.read() == []
+    gate.allow(3)
+    assert gate.read() == [b"c"]
+    for buf in (b"x", b"y", b"z"):
+        gate.write(buf)
+    assert gate.written == 2  # the failed write is not counted
+    assert gate.kind == "udpout"  # the rest is the wrapped transport's
+
+
+def _same_flight(sc):
+    a = run_scenario(sc, in_process=True)
+    b = run_scenario(sc)
+    assert b.transport == "udp" and b.lockstep_timeouts == 0
+    assert a.log.q_wb == b.log.q_wb and a.log.p_w == b.log.p_w and a.log.motors == b.log.motors
+    assert a.latencies == b.latencies and a.log.texts == b.log.texts
+    return b
+
+
+def test_without_down_link_latency_nothing_overlaps_and_the_flight_is_the_same():
+    _same_flight(hover("latency_ms = 0"))
+
+
+def test_with_down_link_latency_the_plant_runs_ahead_of_the_companion(monkeypatch):
+    lead = []  # per collected group: how far the plant had run past its read point [s]
+
+    def spying(base):
+        cls = pipelined_server_class(base)
+
+        class Spy(cls):
+            def _collect(self, group):
+                lead.append(self.endpoint.t - group.t)
+                super()._collect(group)
+        return Spy
+    monkeypatch.setattr(run_mod, "pipelined_server_class", spying)
+    _same_flight(hover("[link.up]\nlatency_ms = 10\n[link.down]\nlatency_ms = 30\njitter_ms = 5"))
+    assert len(lead) > 50
+    assert max(lead) < 0.030  # never up to the earliest time the setpoint could be due
+    # each setpoint taken at the last physics step before the 30 ms down-link latency ran
+    # out, but the last, taken when the flight ended
+    assert sum(abs(x - 0.029) < 1e-9 for x in lead) == len(lead) - 1

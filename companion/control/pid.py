@@ -32,9 +32,13 @@ Units of the presets (say how they map, since the papers do not give units):
   ωn = 13 rad/s. The paper's MATLAB model applies the moments directly (no motor dynamics,
   no link, a fast fixed step) and reports only that the attitude is "controlled and
   stabilized"; there (1 kHz, no delay, 1 ms actuator lag) the 1:1 gains do level a 10° tilt
-  in ≈ 1.7 s, lightly damped (ζ ≈ 0.08, ωn ≈ 13 rad/s). With the quad's 50 ms motor lag
-  they diverge even without link delay, so with the 50 Hz, 40 ms loop no honest mapping
-  flies: use them for comparison (tests/companion/test_flight_loop.py checks both).
+  in ≈ 1.7 s, lightly damped (ζ ≈ 0.08, ωn ≈ 13 rad/s). With a motor lag τ the roll loop
+  is ``I τ s³ + I s² + K_d s + K_p``, stable (Routh) only while ``τ < K_d / K_p = 12.5 ms``:
+  with the quad's 50 ms motor lag they diverge even without link delay, and the 50 Hz radio's
+  20 ms hold alone is too much, so with the 50 Hz, 40 ms loop no honest mapping flies. The
+  bundled scenario ``quad-1250-published-pid`` flies them through the whole stack at the
+  paper's conditions (1 ms motors, 1 kHz loop, no latency); tests/companion/test_flight_loop.py
+  and tests/flights/test_flights.py check both sides of that line.
 - :meth:`PidGains.lecture_pd` — the lecture's ``U2 = K_p(φ_d − φ) − K_p T_d φ̇`` with
   "P = 0.8, D = 0.4; yaw D = 0.5": P is K_p in N·m/rad and D is the derivative *time* T_d (s),
   so K_d = K_p T_d (0.32 and 0.40 N·m·s/rad). On the 1.25 kg quad that is overdamped

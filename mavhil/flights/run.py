@@ -51,7 +51,7 @@ import numpy as np
 from mavhil import wire
 from mavhil.errors import ConfigError
 from mavhil.flights.pipeline import CompanionChild, Gate, pipelined_server_class
-from mavhil.flights.scenario import Scenario
+from mavhil.flights.scenario import Scenario, VehicleSpec
 from mavhil.link import Codec, Link, LinkStats, Timesync, TlogWriter, open_link, parse_address
 from mavhil.link.transport import Transport
 
@@ -132,7 +132,6 @@ def build_plant(scenario: Scenario, codec: Codec) -> PlantRig:
     """Plant, sensors, radio and endpoint from the scenario (``sitl.cli.build`` with hooks for
     wind, disturbances, motor gains, initial state and model errors). Random streams: one
     generator from the seed, spawned into sensors, radio and wind."""
-    from mavhil.airframe import load_airframe
     from sitl.endpoint import EndpointConfig, PlantEndpoint
     from sitl.environment import ConstantWind, Disturbance, DrydenWind, GustWind, NoWind
     from sitl.plant import InitialState, Plant
@@ -141,7 +140,7 @@ def build_plant(scenario: Scenario, codec: Codec) -> PlantRig:
     from sitl.state import ActuatorCommand
 
     v, src = scenario.vehicle, scenario.source_file
-    nominal = load_airframe(v.airframe)
+    nominal = v.nominal_airframe()
     frame = replace(nominal, mass=nominal.mass * v.mass_scale,
                     inertia=tuple(i * s for i, s in zip(nominal.inertia, v.inertia_scale)))
     rng_sensors, rng_radio, rng_wind = np.random.default_rng(scenario.seed).spawn(3)
@@ -439,7 +438,7 @@ def _companion_spec(sc: Scenario, mag_w) -> dict:
     """What the companion of a scenario is built from (JSON-able, for a child process)."""
     c = sc.companion
     tr = sc.trajectory
-    return {"airframe": sc.vehicle.airframe, "controller": c.controller,
+    return {"airframe": sc.vehicle.airframe, "motor_tau": sc.vehicle.motor_tau, "controller": c.controller,
             "estimator": c.estimator, "delay_compensation": c.delay_compensation,
             "motor_gain_estimation": c.motor_gain_estimation, "output": c.output,
             "mag_w": list(mag_w), "mode": sc.initial.mode, "name": sc.name,
@@ -469,9 +468,9 @@ def _make_node(spec: dict, vehicle, gcs, wall, nominal=None):
     from companion.flight import FlightConfig, FlightStack
     from companion.modes import Mode, Supervisor
     from companion.node import CompanionNode
-    from mavhil.airframe import load_airframe
 
-    airframe = nominal or load_airframe(spec["airframe"])
+    airframe = nominal or VehicleSpec(spec["airframe"],
+                                      motor_tau=spec["motor_tau"]).nominal_airframe()
     if airframe.tilting:
         stack = _trirotor_stack(spec, airframe)
     else:

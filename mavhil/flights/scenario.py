@@ -23,6 +23,8 @@ Layout (every table optional except ``duration_s``)::
     physics_rate = 1000.0          # Hz
     command_timeout_s = 0.5
     gps_walk = true                # false: GPS with white noise only (no slow random walk)
+    motor_tau = 0.001              # s: replaces the airframe's motor time constant (the plant's
+                                   #   and the companion's: an airframe variant, not a model error)
 
     [companion]
     estimator = "complementary"    # companion.flight.ESTIMATORS (tilting airframe: "nav" only,
@@ -140,6 +142,15 @@ class VehicleSpec:
     physics_rate: float = 1000.0
     command_timeout_s: float = 0.5
     gps_walk: bool = True  # False: the GPS position error is white noise only
+    motor_tau: float | None = None  # s, replaces the airframe's motor time constant (both sides)
+
+    def nominal_airframe(self):
+        """The airframe both plant and companion are built from (before model errors)."""
+        from mavhil.airframe import load_airframe
+        frame = load_airframe(self.airframe)
+        if self.motor_tau is not None:
+            frame = replace(frame, motor=replace(frame.motor, tau=self.motor_tau))
+        return frame
 
 
 @dataclass(frozen=True)
@@ -396,7 +407,8 @@ def _vehicle(r: _Reader) -> VehicleSpec:
         sensors=r.text("sensors", "realistic", ("realistic", "ideal")),
         physics_rate=r.number("physics_rate", 1000.0, positive=True),
         command_timeout_s=r.number("command_timeout_s", 0.5, positive=True),
-        gps_walk=r.boolean("gps_walk", True))
+        gps_walk=r.boolean("gps_walk", True),
+        motor_tau=r.number("motor_tau", None, positive=True))
     r.done()
     return spec
 

@@ -260,3 +260,31 @@ def test_a_real_time_companion_process_flies_and_is_ended_even_on_failure(monkey
     assert made[-1].proc.poll() is not None
     with pytest.raises(ValueError):
         run_scenario(sc, in_process=True, clock="realtime")
+
+
+# ------------------------------------------ the 1.25 kg quad's published PID gains, end to end
+
+
+def _published(edit=lambda text: text):
+    text = edit(scenario_path("quad-1250-published-pid").read_text())
+    return parse_scenario(tomllib.loads(text), "quad-1250-published-pid.toml")
+
+
+def test_the_published_pid_gains_fly_over_udp_the_same_flight_as_in_process():
+    sc = _published()
+    a, b = run_scenario(sc, in_process=True), run_scenario(sc)
+    assert b.transport == "udp" and a.log.q_wb == b.log.q_wb
+    rep = score(b)
+    assert rep["passed"], rep["criteria"]
+    assert rep["segments"]["level"]["tilt"]["settling_time_s"] < 2.5
+
+
+@pytest.mark.parametrize("edit", [
+    pytest.param(lambda t: t.replace("motor_tau = 0.001\n", ""), id="the airframe's 50 ms motors"),
+    pytest.param(lambda t: t.replace("rate = 1000.0", "rate = 50.0"), id="the 50 Hz radio"),
+])
+def test_the_published_pid_gains_diverge_outside_the_papers_conditions(edit):
+    # K_d / K_p = 12.5 ms: a 50 ms motor lag, or a 20 ms hold, is more than the loop can take
+    sc = _published(edit)
+    f = score(run_scenario(sc, in_process=True))["flight"]
+    assert f["crashed"] or f["max_tilt_deg"] > 30.0

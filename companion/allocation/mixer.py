@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import mul
 
 import numpy as np
 
@@ -51,8 +52,8 @@ def desaturate(t_cmd: float, rp, yaw, a_t, lo, hi):
     n = len(a_t)
     # feasible collective interval at roll/pitch scale k: T ∈ [max (lo_i − k rp_i)/a_i, min (hi_i − k rp_i)/a_i]
     def interval(k):
-        low = max((lo[i] - k * rp[i]) / a_t[i] for i in range(n))
-        high = min((hi[i] - k * rp[i]) / a_t[i] for i in range(n))
+        low = max([(lo[i] - k * rp[i]) / a_t[i] for i in range(n)])
+        high = min([(hi[i] - k * rp[i]) / a_t[i] for i in range(n)])
         return low, high
 
     k_rp = 1.0
@@ -135,9 +136,11 @@ class Mixer:
 
     def achieved(self, thrusts) -> Wrench:
         """``A t`` as a Wrench."""
-        r = self._rows
-        v = [sum(r[k][i] * thrusts[i] for i in range(self.n)) for k in range(4)]
-        return Wrench(v[0], v[1], v[2], v[3])
+        # sum(map(mul, ...)): the same products summed in the same order as a generator over
+        # i, without the generator's per-item frame switches (this runs twice a frame)
+        rt, rx, ry, rz = self._rows
+        return Wrench(sum(map(mul, rt, thrusts)), sum(map(mul, rx, thrusts)),
+                      sum(map(mul, ry, thrusts)), sum(map(mul, rz, thrusts)))
 
     def commands(self, thrusts, v_batt: float | None = None, gains=None):
         """``(Ω_d, u)``: ``Ω_d = √(T/k_T)``, ``u = f_mot⁻¹(Ω_d/a_i, V_batt)``."""

@@ -19,6 +19,16 @@ state untouched and counts a rejection; after ``reopen_s`` of continuous acceler
 rejection with ``‖f‖ ≈ g`` (not a tilted, accelerating multirotor, whose ‖f‖ = g / cos θ), the
 attitude is re-initialised from TRIAD (so a 90° error converges); after twice that of
 magnetometer rejection the heading alone is re-initialised.
+
+filterpy: the filter's state lives in a filterpy ``ExtendedKalmanFilter`` (``x``, ``P``, and
+after an update ``S``, ``SI``, ``K``, ``y``), and the update is filterpy's EKF update, equation
+for equation (gain ``K = P Hᵀ S⁻¹``, Joseph-form covariance), but written out in
+:func:`_kalman_update` instead of calling ``ExtendedKalmanFilter.update``. That call cost more
+than the rest of a frame's filter (the closed-loop benchmark runs this at 50 Hz against a 250 µs
+budget for the whole companion): it recomputes ``P Hᵀ`` and S, which the χ² gate has already
+formed, inverts S through scipy.linalg.inv's argument checks, and deep-copies z and copies x
+and P into ``z``/``x_post``/``P_post``, which nothing here reads. The predict was already
+written out (``P ← F P Fᵀ + Q`` with F from :func:`_transition`).
 """
 
 from __future__ import annotations
@@ -29,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy import dot
+from numpy.linalg import inv
 from scipy.stats import chi2
 
 from companion.estimate import Estimate, EstimatorHealth
@@ -170,27 +181,45 @@ def H_yaw(x: np.ndarray) -> np.ndarray:
 
 
 def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, int]:
-    """One filterpy update for several measurement blocks ``(z, H, h, R, gate, angle)``.
+    """One EKF update for several measurement blocks ``(z, H, h, R, gate, angle)``.
 
     ``H`` is the block's Jacobian rows, ``h`` its predicted measurement at the current state,
     ``gate`` the χ² threshold for its dimension, ``angle`` True when its residual is an angle
     (wrapped to ±π). Each block is gated on its own Mahalanobis distance ``yᵀ S⁻¹ y`` (S the
     block's part of the joint innovation covariance ``H P Hᵀ + R``, R block-diagonal, so
-    ``S_b = H_b P H_bᵀ + R_b``); a rejected block never touches the state: the distances are
-    computed from the prior, the failing blocks dropped, and the rest fused in one update.
-    Returns the accepted flags, the largest ``d²/gate`` seen, and how many blocks were rejected.
+    ``S_b = H_b P H_bᵀ + R_b``: the diagonal blocks of the joint S, computed once); a rejected
+    block never touches the state: the distances are computed from the prior, the failing
+    blocks dropped (their rows and columns of S), and the rest fused in one update
+    (:func:`_kalman_update`). Returns the accepted flags, the largest ``d²/gate`` seen, and
+    how many blocks were rejected.
     """
-    P = ekf.P
+    if len(blocks) == 1:
+        b = blocks[0]
+        H, R = b[1], b[3]
+        y = (b[0] - b[2]).tolist()
+    else:
+        H = np.vstack([b[1] for b in blocks])
+        n = H.shape[0]
+        R = np.zeros((n, n))
+        y = []
+        i = 0
+        for b in blocks:
+            m = b[1].shape[0]
+            R[i:i + m, i:i + m] = b[3]
+            y += (b[0] - b[2]).tolist()
+            i += m
+    PHT = dot(ekf.P, H.T)
+    S = dot(H, PHT) + R
+    Sl = S.tolist()
     ok = []
     worst = 0.0
     rejected = 0
+    i = 0
     for b in blocks:
-        H = b[1]
-        S = dot(H, dot(P, H.T)) + b[3]
-        y = (b[0] - b[2]).tolist()
-        if b[5]:  # an angle: its (first) residual wrapped, as in the update
-            y[0] = wrap_pi(y[0])
-        d2 = _mahalanobis(y, S)
+        m = b[1].shape[0]
+        if b[5]:  # an angle: its (first) residual wrapped
+            y[i] = wrap_pi(y[i])
+        d2 = _mahalanobis(y[i:i + m], [row[i:i + m] for row in Sl[i:i + m]])
         r = d2 / b[4]
         if r > worst:
             worst = r
@@ -198,51 +227,55 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, in
         if not good:
             rejected += 1
         ok.append(good)
-    use = [b for b, g in zip(blocks, ok) if g]
-    if not use:
-        return ok, worst, rejected
-    if len(use) == 1:
-        b = use[0]
-        m = b[0].shape[0]
-        z, H, hx, R = b[0].reshape(m, 1), b[1], b[2].reshape(m, 1), b[3]
-        angles = [0] if b[5] else []
-    else:
-        z = np.concatenate([b[0] for b in use]).reshape(-1, 1)
-        H = np.vstack([b[1] for b in use])
-        hx = np.concatenate([b[2] for b in use]).reshape(-1, 1)
-        n = z.shape[0]
-        R = np.zeros((n, n))
-        angles = []
+        i += m
+    if not rejected:
+        _kalman_update(ekf, H, PHT, S, R, y)
+    elif rejected < len(blocks):
+        keep = []
         i = 0
-        for b in use:
-            m = b[0].shape[0]
-            R[i:i + m, i:i + m] = b[3]
-            if b[5]:
-                angles.append(i)
+        for b, good in zip(blocks, ok):
+            m = b[1].shape[0]
+            if good:
+                keep += range(i, i + m)
             i += m
-
-    def residual(za, zb):
-        y = za - zb
-        for j in angles:
-            y[j, 0] = wrap_pi(float(y[j, 0]))
-        return y
-
-    ekf.update(z, lambda _x: H, lambda _x: hx, R=R, residual=residual)
+        _kalman_update(ekf, H[keep], PHT[:, keep], S[np.ix_(keep, keep)], R[np.ix_(keep, keep)],
+                       [y[j] for j in keep])
     return ok, worst, rejected
 
 
-def _mahalanobis(y: list, S: np.ndarray) -> float:
-    """``yᵀ S⁻¹ y`` for a 1-, 2- or 3-element residual (plain floats; S symmetric positive
-    definite), by the adjugate; larger blocks through numpy."""
+def _kalman_update(ekf: ExtendedKalmanFilter, H, PHT, S, R, y: list) -> None:
+    """filterpy's ``ExtendedKalmanFilter.update`` equations on the filter's x and P, with
+    ``PHT = P Hᵀ`` and ``S = H P Hᵀ + R`` already formed (the gate needed them) and the
+    residual ``y = z − h(x)`` (angles wrapped) given:
+
+        K = P Hᵀ S⁻¹,   x ← x + K y,   P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ   (Joseph form)
+
+    Done here rather than by ``ekf.update`` because that call, on these 7-state filters, costs
+    more than all of this: it recomputes P Hᵀ and S, inverts S through scipy.linalg.inv's
+    argument checks, and deep-copies z and copies x and P into x_post/P_post, none of which
+    anything reads. The filter keeps the same attributes (``x``, ``P``, ``S``, ``SI``, ``K``,
+    ``y``) as after ``ekf.update``."""
+    SI = inv(S)
+    K = dot(PHT, SI)
+    yc = np.array(y).reshape(-1, 1)
+    ekf.x = ekf.x + dot(K, yc)
+    I_KH = ekf._I - dot(K, H)
+    ekf.P = dot(dot(I_KH, ekf.P), I_KH.T) + dot(dot(K, R), K.T)
+    ekf.S, ekf.SI, ekf.K, ekf.y = S, SI, K, yc
+
+
+def _mahalanobis(y: list, S: list) -> float:
+    """``yᵀ S⁻¹ y`` for a residual y and its covariance S (nested lists of floats, symmetric
+    positive definite): 1 to 3 elements by the adjugate, larger blocks through numpy."""
     m = len(y)
     if m == 1:
-        return y[0] * y[0] / float(S[0, 0])
+        return y[0] * y[0] / S[0][0]
     if m == 2:
-        (a, b), (_, d) = S.tolist()
+        (a, b), (_, d) = S
         y0, y1 = y
         return (d * y0 * y0 - 2.0 * b * y0 * y1 + a * y1 * y1) / (a * d - b * b)
     if m == 3:
-        (a, b, c), (_, d, e), (_, _, f) = S.tolist()
+        (a, b, c), (_, d, e), (_, _, f) = S
         # adjugate of [[a, b, c], [b, d, e], [c, e, f]]
         A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
         D, E, F = a * f - c * c, b * c - a * e, a * d - b * b
@@ -251,7 +284,7 @@ def _mahalanobis(y: list, S: np.ndarray) -> float:
         return (A * y0 * y0 + D * y1 * y1 + F * y2 * y2
                 + 2.0 * (B * y0 * y1 + C * y0 * y2 + E * y1 * y2)) / det
     ya = np.array(y)
-    return float(ya @ np.linalg.solve(S, ya))
+    return float(ya @ np.linalg.solve(np.array(S), ya))
 
 
 # ------------------------------------------------------------------ the filter
@@ -297,6 +330,7 @@ class AttitudeEkf:
         ekf.P = np.diag([c.p0_att ** 2] * 4 + [c.p0_bias ** 2] * 3)
         self._ekf = ekf
         self._xl = [float(v) for v in ekf.x[:, 0]]  # the state as plain floats (hot path)
+        self._p_projected = False  # P has no variance along q (see predict)
         self._R_mag = np.array([[c.mag_heading_noise ** 2]])
         self._omega = (0.0, 0.0, 0.0)
         self._t = 0.0
@@ -332,7 +366,13 @@ class AttitudeEkf:
         P[6, 6] += qb
         ekf.P = P
         b0, b1, b2 = x[4], x[5], x[6]
-        self._store(qn, b0, b1, b2)
+        # q' is normalised, but P needs no projection once it has been projected: with no
+        # variance along q before, F P Fᵀ + Q has none along q' either (Fᵀ q' = [q; 0], as
+        # R(e)ᵀ q' = q and Gᵀ q' = −dt J_expᵀ e = 0 for unit e; Q's columns are G's), so
+        # J P Jᵀ would only move P by rounding (and cost a third of this call); every other
+        # change of P (updates, resets) is followed by a projection. Only the initial P
+        # (σ² I on q) still has variance along q: the first predict projects it.
+        self._store(qn, b0, b1, b2, project=not self._p_projected)
         self._omega = (gyro[0] - b0, gyro[1] - b1, gyro[2] - b2)
         return True
 
@@ -342,8 +382,9 @@ class AttitudeEkf:
         x = x.tolist()
         self._store(x[:4], x[4], x[5], x[6])
 
-    def _store(self, q, b0: float, b1: float, b2: float) -> None:
-        """:meth:`_set_x` on plain floats: q (4, not yet normalised) and the bias."""
+    def _store(self, q, b0: float, b1: float, b2: float, project: bool = True) -> None:
+        """:meth:`_set_x` on plain floats: q (4, not yet normalised) and the bias; P is left
+        as it is when not ``project``."""
         n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
         w, qx, qy, qz = q[0] / n, q[1] / n, q[2] / n, q[3] / n
         b0, b1, b2 = b0 / n * n, b1 / n * n, b2 / n * n
@@ -353,6 +394,9 @@ class AttitudeEkf:
         self._xl = xl
         ekf = self._ekf
         ekf.x = np.array(xl).reshape(7, 1)
+        if not project:
+            return
+        self._p_projected = True
         # J = blockdiag((I − q qᵀ) / n, I)
         ww, wx, wy, wz = w * w, w * qx, w * qy, w * qz
         xx, xy, xz, yy, yz, zz = qx * qx, qx * qy, qx * qz, qy * qy, qy * qz, qz * qz

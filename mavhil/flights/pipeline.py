@@ -38,6 +38,7 @@ from __future__ import annotations
 import json
 import math
 import multiprocessing
+import os
 import select
 import struct
 import threading
@@ -49,8 +50,10 @@ __all__ = ["CompanionChild", "Gate", "pipelined_server_class"]
 
 #: parent → child: clock [s] (NaN: stop), vehicle datagrams received by then, GCS datagrams
 STEP = struct.Struct("<dII")
-#: child → parent after a step: vehicle datagrams sent so far, GCS datagrams sent so far
+#: child → parent after a step: vehicle datagrams sent so far, GCS datagrams sent so far; or
+#: (:data:`JSON`, n) followed by n bytes of JSON (the ports, the final figures, an error)
 REPORT = struct.Struct("<II")
+JSON = 0xFFFFFFFF
 WAIT_S = 10.0  # wall time a side may wait for the other before the flight fails
 
 
@@ -101,7 +104,9 @@ class Gate:
 
 
 def _child_main(spec: dict, control, reports) -> None:
-    """The companion process: builds the node, sends its ports, then serves steps."""
+    """The companion process: builds the node, sends its ports, then serves steps. The two
+    pipes (multiprocessing Connections, so that a spawned child gets them too) carry raw
+    fixed-size records on their descriptors: a tenth of the cost of their own framing."""
     from mavhil.flights.run import _make_node
     from mavhil.link import open_link
 
@@ -109,20 +114,20 @@ def _child_main(spec: dict, control, reports) -> None:
     links = [open_link("udpin:127.0.0.1:0", source_system=1, source_component=c,
                        timesync_period_s=None, tlog=tlogs.get(role))
              for role, c in (("vehicle", 191), ("gcs", 1))]
+    out = reports.fileno()
     try:
         for link in links:
             link.transport = Gate(link.transport)
         vehicle, gcs = links
         clock = [0.0]
         node = _make_node(spec, vehicle, gcs, lambda: clock[0])
-        reports.send_bytes(json.dumps({"vehicle": vehicle.local_address[1],
-                                       "gcs": gcs.local_address[1]}).encode())
-        _serve(node, vehicle.transport, gcs.transport, clock, control, reports)
-        reports.send_bytes(json.dumps({"compute_us": node.stats.compute_us,
-                                       "setpoints": node.stats.setpoints}).encode())
+        _send_json(out, {"vehicle": vehicle.local_address[1], "gcs": gcs.local_address[1]})
+        if _serve(node, vehicle.transport, gcs.transport, clock, control.fileno(), out):
+            _send_json(out, {"compute_us": node.stats.compute_us,
+                             "setpoints": node.stats.setpoints})
     except BaseException:
         try:
-            reports.send_bytes(json.dumps({"error": traceback.format_exc()}).encode())
+            _send_json(out, {"error": traceback.format_exc()})
         except OSError:  # the parent has gone
             pass
     finally:
@@ -130,16 +135,15 @@ def _child_main(spec: dict, control, reports) -> None:
             link.close()
 
 
-def _serve(node, vehicle: Gate, gcs: Gate, clock: list, control, reports) -> None:
+def _serve(node, vehicle: Gate, gcs: Gate, clock: list, control: int, out: int) -> bool:
+    """Serve steps until told to stop (True) or the parent has gone (False)."""
     while True:
-        if not control.poll(WAIT_S * 6):
-            raise TimeoutError("no step from the plant")
-        try:
-            c, n_vehicle, n_gcs = STEP.unpack(control.recv_bytes())
-        except EOFError:  # the parent went away (its flight failed): nothing to report
-            return
+        raw = _read_exact(control, STEP.size, WAIT_S * 6)
+        if raw is None:  # the parent went away (its flight failed): nothing to report
+            return False
+        c, n_vehicle, n_gcs = STEP.unpack(raw)
         if math.isnan(c):
-            return
+            return True
         deadline = time.monotonic() + WAIT_S
         vehicle.fill(n_vehicle, deadline)
         gcs.fill(n_gcs, deadline)
@@ -147,7 +151,27 @@ def _serve(node, vehicle: Gate, gcs: Gate, clock: list, control, reports) -> Non
         gcs.allow(n_gcs)
         clock[0] = c
         node.service()
-        reports.send_bytes(REPORT.pack(vehicle.written, gcs.written))
+        os.write(out, REPORT.pack(vehicle.written, gcs.written))
+
+
+def _send_json(fd: int, obj) -> None:
+    data = json.dumps(obj).encode()
+    os.write(fd, REPORT.pack(JSON, len(data)) + data)
+
+
+def _read_exact(fd: int, n: int, timeout: float) -> bytes | None:
+    """n bytes from the pipe; None at end of file; TimeoutError after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    buf = b""
+    while len(buf) < n:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0.0 or not select.select([fd], [], [], remaining)[0]:
+            raise TimeoutError(f"nothing on the pipe for {timeout:g} s")
+        chunk = os.read(fd, n - len(buf))
+        if not chunk:
+            return None
+        buf += chunk
+    return buf
 
 
 class CompanionChild:
@@ -168,47 +192,53 @@ class CompanionChild:
         self.proc.start()
         child_control.close()
         child_reports.close()
+        self._out, self._in = self._control.fileno(), self._reports.fileno()
         self.issued = 0
+        self.reported = 0
         try:
-            self.ports = self._json(self._recv(30.0))
+            self.ports = self._json(30.0)
         except BaseException:
             self.close()
             raise
-        self.reported = 0
 
     def step(self, clock: float, n_vehicle: int, n_gcs: int) -> None:
-        self._control.send_bytes(STEP.pack(clock, n_vehicle, n_gcs))
+        os.write(self._out, STEP.pack(clock, n_vehicle, n_gcs))
         self.issued += 1
 
     def report(self) -> tuple[int, int]:
         """(vehicle datagrams sent, GCS datagrams sent) after the next unreported step."""
-        raw = self._recv(WAIT_S)
-        if len(raw) != REPORT.size:
-            self._json(raw)  # the child's error
-            raise self._error(f"the companion process sent {raw[:60]!r}")
+        first, second = self._record(WAIT_S)
+        if first == JSON:
+            self._decode(second, WAIT_S)  # the child's error
+            raise self._error("the companion process sent figures out of turn")
         self.reported += 1
-        return REPORT.unpack(raw)
+        return first, second
 
     def finish(self) -> dict:
         while self.reported < self.issued:
             self.report()
-        self._control.send_bytes(STEP.pack(math.nan, 0, 0))
-        return self._json(self._recv(WAIT_S))
+        os.write(self._out, STEP.pack(math.nan, 0, 0))
+        return self._json(WAIT_S)
 
-    def _recv(self, timeout: float) -> bytes:
-        if not self._reports.poll(timeout):
+    def _record(self, timeout: float) -> tuple[int, int]:
+        try:
+            raw = _read_exact(self._in, REPORT.size, timeout)
+        except TimeoutError:
             raise self._error(f"the companion process did not answer in {timeout:g} s "
-                              f"(alive: {self.proc.is_alive()})")
-        try:
-            return self._reports.recv_bytes()
-        except EOFError:
-            raise self._error("the companion process stopped") from None
+                              f"(alive: {self.proc.is_alive()})") from None
+        if raw is None:
+            raise self._error("the companion process stopped")
+        return REPORT.unpack(raw)
 
-    def _json(self, raw: bytes) -> dict:
-        try:
-            out = json.loads(raw)
-        except ValueError:
-            raise self._error(f"the companion process sent {raw[:60]!r}") from None
+    def _json(self, timeout: float) -> dict:
+        first, second = self._record(timeout)
+        if first != JSON:
+            raise self._error("the companion process sent a step report out of turn")
+        return self._decode(second, timeout)
+
+    def _decode(self, n: int, timeout: float) -> dict:
+        raw = _read_exact(self._in, n, timeout)
+        out = json.loads(raw or b"{}")
         if "error" in out:
             raise self._error(f"the companion process failed:\n{out['error']}")
         return out

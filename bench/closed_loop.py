@@ -4,8 +4,10 @@ A 30 s flight of the 1.25 kg quad (take-off to 1.5 m, hover, a pilot tilt step):
 1000 Hz physics with realistic sensors, the 50 Hz radio (20 ms each way), MAVLink both ways,
 the companion's EKF and quaternion PD, the scripted ground station. Prints:
 
-- the real-time factor of the lockstep flight over loopback UDP (plant + ground station in one
-  thread, the companion in another), target ≥ 50×, and the same in-process (no sockets);
+- the real-time factor of the lockstep flight over loopback UDP (plant + ground station in this
+  process, the companion in a child process driven step by step, the plant running ahead of it
+  by the down link's 20 ms: mavhil/flights/pipeline.py), target ≥ 50×, and the same in-process
+  (no sockets, one thread);
 - the stack's added latency in real time: the same flight paced by the wall clock for
   ``--realtime-s`` seconds, the companion in a process of its own (as ``mavhil companion``
   runs; a thread would wait for the plant's GIL). Reported: the loop latency up to the moment
@@ -15,11 +17,13 @@ the companion's EKF and quaternion PD, the scripted ground station. Prints:
   targets ≤ 1 ms, ≤ 3 ms). Also shown: sample → applied minus the configured 40 ms, as the
   plant applies a setpoint, at the first 1 ms physics step after the down-link latency, so it
   adds 0–1 ms of step quantisation (``added_applied_ms_*``);
-- the companion's compute time per frame (p99, from the UDP flight).
+- the companion's compute time per frame (p99, from the UDP flight), and its median in the
+  real-time flight, where it wakes from 19 ms of idle each frame (on a shared virtual machine
+  that costs several times the lockstep figure: the caches are cold).
 
 ``--json``: the last line is ``{"udp_realtime_factor", "inprocess_realtime_factor",
 "added_latency_ms_p50", "added_latency_ms_p99", "added_applied_ms_p50",
-"added_applied_ms_p99", "compute_us_p99"}``.
+"added_applied_ms_p99", "compute_us_p99", "realtime_compute_us_p50"}``.
 """
 
 from __future__ import annotations
@@ -90,6 +94,7 @@ def main() -> None:
         "added_applied_ms_p50": round(pct(applied, 0.5), 3),
         "added_applied_ms_p99": round(pct(applied, 0.99), 3),
         "compute_us_p99": round(pct(udp.compute_us, 0.99), 1),
+        "realtime_compute_us_p50": round(pct(rt.compute_us, 0.5), 1),
     }
     print(f"closed loop, {a.duration_s:g} s flight (quad-1250, EKF, quaternion PD, 1 kHz "
           f"physics, 50 Hz radio 20 ms each way)")
@@ -103,7 +108,8 @@ def main() -> None:
     print(f"    to the applying 1 ms physics step: median {out['added_applied_ms_p50']:.3f} ms, "
           f"p99 {out['added_applied_ms_p99']:.3f} ms ({len(applied)} setpoints)")
     print(f"  companion compute: median {pct(udp.compute_us, 0.5):.0f} µs, p99 "
-          f"{out['compute_us_p99']:.0f} µs per frame")
+          f"{out['compute_us_p99']:.0f} µs per frame (lockstep); in real time median "
+          f"{out['realtime_compute_us_p50']:.0f} µs (woken from idle each frame)")
     if a.json:
         print(json.dumps(out))
 

@@ -1,8 +1,9 @@
 """The plant's I/O edge: the vehicle socket, the truth monitor, and the two clocks.
 
 - real time: frame k is due at ``t0 + k T / speed`` on the monotonic wall clock (no drift from
-  sleeping fixed intervals); the physics of a frame runs when it is due, the lateness of each
-  frame is measured; bytes from the companion enter the radio at the plant time they arrive.
+  sleeping fixed intervals); between frames the physics catches up with the wall clock every
+  couple of steps (never ahead of it), the lateness of each frame is measured; bytes from the
+  companion enter the radio at the plant time they arrive, read as soon as they do.
 - lockstep: the plant advances until the radio delivers a frame carrying a new HIGHRES_IMU,
   writes it, and waits (up to ``lockstep_timeout_s`` of wall time, else the frame counts as
   lost) for the setpoint that answers it; all emulated delays are plant time, so a flight is
@@ -23,6 +24,10 @@ from mavhil.link import Codec, Link
 from sitl.endpoint import PlantEndpoint
 
 __all__ = ["ServerStats", "SitlServer"]
+
+#: real time: between frames the physics catches up with the wall clock at least every this
+#: many steps (2 ms at 1 kHz)
+CATCH_UP_STEPS = 2
 
 
 @dataclass
@@ -118,6 +123,7 @@ class SitlServer:
         self._t0_wall = t0_wall = time.monotonic() - ep.t / self.speed
         k = round(ep.t / period)
         up = ep.radio.up
+        catch_up = CATCH_UP_STEPS * ep.plant.dt
         while not self._done():
             t_frame = k * period
             while True:  # between frames: deliver up-link bytes, read the companion
@@ -126,13 +132,27 @@ class SitlServer:
                     self.link.send_bytes(data)
                 if plant_now >= t_frame:
                     break
-                wake = t_frame if up.next_due() is None else min(t_frame, up.next_due())
+                self._catch_up(min(plant_now, t_frame))
+                wake = min(t_frame, ep.t + catch_up)
+                if up.next_due() is not None:
+                    wake = min(wake, up.next_due())
                 self._read(wait=max(0.0, (wake - plant_now) / self.speed), now=self._wall_now)
             self.stats.lateness.append((plant_now - t_frame) / self.speed)
             for d in ep.advance_to(t_frame):
                 self.link.send_bytes(d.data)
             self._frame()
             k += 1
+
+    def _catch_up(self, t: float) -> None:
+        """Run the physics up to the last whole step before plant time ``t`` (never ahead of
+        the wall clock), so that at the frame only a step or two is left: the plant is then
+        seldom busy when a setpoint arrives, and reads it at once."""
+        ep = self.endpoint
+        dt = ep.plant.dt
+        target = math.floor(t / dt + 1e-9) * dt
+        if target > ep.t + 1e-9:
+            for d in ep.advance_to(target):
+                self.link.send_bytes(d.data)
 
     # ------------------------------------------------------------ both
 

@@ -9,7 +9,8 @@ import time
 
 import pytest
 
-from sitl_link_peer import Hover, TruthSocket, UdpPeer, of_type, serve_frames, sitl_running
+from sitl_link_peer import (Hover, TruthSocket, UdpPeer, of_type, pure_endpoint, serve_frames,
+                            sitl_running)
 
 def _airborne(sitl, altitude: float = 10.0) -> None:
     sitl.endpoint.plant.set_state(p_w=(0.0, 0.0, -altitude))
@@ -173,3 +174,21 @@ def test_realtime_latency_within_2ms_for_plant_and_peer():
         assert abs(statistics.median(samples) - loop) <= 2e-3
     finally:
         peer.close()
+
+
+def test_realtime_physics_catches_up_with_the_wall_clock_but_never_passes_it():
+    """Between frames the real-time clock runs the physics to the last whole step before the
+    wall clock's plant time (SitlServer._catch_up), so at the frame little is left to do."""
+    from types import SimpleNamespace
+
+    from sitl.server import SitlServer
+    ep = pure_endpoint(altitude=10.0)
+    sent = []
+    link = SimpleNamespace(codec=SimpleNamespace(signing=None),
+                           transport=SimpleNamespace(kind="udpout"), send_bytes=sent.append)
+    server = SitlServer(ep, link, clock="realtime")
+    for wall, expected in ((0.0125, 0.012), (0.0125, 0.012), (0.0139999, 0.013),
+                           (0.014, 0.014), (0.0005, 0.014)):
+        server._catch_up(wall)
+        assert ep.t == pytest.approx(expected, abs=1e-12)
+    assert sent == []  # nothing was due on the up link

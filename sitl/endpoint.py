@@ -258,6 +258,24 @@ class PlantEndpoint:
         self._seen_usec = usec
         return usec
 
+    def anchors_ahead(self, packets) -> list[int | None]:
+        """What :meth:`_anchor` will return for each of ``packets`` if the up channel delivers
+        them next, in this order; changes nothing. For a channel that does not corrupt (a
+        copy the frame table does not know is then a duplicate, or a frame without an IMU:
+        neither is a new anchor). The pipelined flight's lookahead uses it
+        (mavhil/flights/pipeline.py)."""
+        pending = dict(self._frame_usec)
+        seen = self._seen_usec
+        out: list[int | None] = []
+        for data in packets:
+            usec = pending.pop(data, None)
+            if usec is not None and usec > seen:
+                seen = usec
+                out.append(usec)
+            else:
+                out.append(None)
+        return out
+
     # ------------------------------------------------------------ setpoints in
 
     def receive(self, data: bytes, now: float) -> None:

@@ -301,6 +301,11 @@ class Channel:
         """Delivery time of the next packet in flight [s], None when nothing is in flight."""
         return self._heap[0][0] if self._heap else None
 
+    def schedule(self) -> list[tuple[float, bytes]]:
+        """Every copy in flight as (delivery time [s], bytes), in the order ``receive`` will
+        hand them over (a look ahead: nothing changes)."""
+        return [(d, packet) for d, _, packet in sorted(self._heap)]
+
     def send(self, packet: bytes, now: float) -> None:
         """Offer ``packet`` (one or more encoded MAVLink packets) to the channel at ``now`` [s]."""
         cfg = self.config

@@ -256,6 +256,17 @@ class CompanionChild:
 # ---------------------------------------------------------------- the parent's clock
 
 
+def _step_time(t: float, dt: float) -> float:
+    """The physics step at which something due at ``t`` is handled: the first ``n dt`` with
+    ``t <= n dt + 1e-9`` (sitl/endpoint.py ``advance_to``, sitl/radio.py DELIVERY_EPS_S)."""
+    n = max(0, math.ceil((t - 1e-9) / dt))
+    while t > n * dt + 1e-9:
+        n += 1
+    while n > 0 and t <= (n - 1) * dt + 1e-9:
+        n -= 1
+    return n * dt
+
+
 class _Group:
     """The companion's datagrams to the plant that one read point takes: those of the steps
     issued before it (up to step ``last``), entering the down channel at plant time ``t``;
@@ -283,13 +294,16 @@ def pipelined_server_class(base):
 
         def _run_lockstep(self) -> None:
             ep = self.endpoint
-            down = ep.radio.down.config
+            up, down = ep.radio.up.config, ep.radio.down.config
             self._lookahead = down.latency_s
             lossy = down.loss > 0.0 or down.corrupt > 0.0
+            # the frames' deliveries can be told ahead unless the channel corrupts (then only
+            # decoding the copy says whether it still carries its IMU) or has no latency
+            self._tell_ahead = up.latency_s >= ep.plant.dt and up.corrupt == 0.0
             self._groups: deque[_Group] = deque()
+            self._ahead: deque[tuple[float, list[bytes], int]] = deque()  # (t, packets, step)
             self._gcs_steps: deque[tuple[int, float]] = deque()  # (step, clock) unreported
             self._next_read_step = 0  # the first step a read point has not yet taken
-            self._inserted = 0  # datagrams to the plant put into the down channel
             self._reported_vehicle = 0
             period = ep.frame_period
             k = round(ep.t / period)
@@ -300,31 +314,77 @@ def pipelined_server_class(base):
                     self._frame()
                     k += 1
                     t_next = k * period
+                    if self._tell_ahead:
+                        self._issue_ahead(t_next)
                     while ep.t < t_next - 1e-9:
-                        deliveries = self._advance(t_next)
-                        for d in deliveries:
-                            self.link.send_bytes(d.data)
-                        if deliveries:
-                            self._step()
-                        self._read_point(deliveries[-1].frame_usec if deliveries else None)
+                        self._read_point(self._advance(t_next))
             finally:
                 self._collect_all()
 
         # -- steps and read points
 
-        def _step(self) -> None:
-            self.child.step(self.companion_clock(), self.vehicle_gate.written, self.gcs_gate.written)
+        def _step(self) -> int:
+            self.child.step(self.companion_clock(), self.vehicle_gate.written,
+                            self.gcs_gate.written)
+            return self.child.issued - 1
 
         def gcs_step(self) -> None:
             self._gcs_steps.append((self.child.issued, self.companion_clock()))
             self._step()
 
-        def _read_point(self, anchor: int | None) -> None:
-            """Where the in-process plant reads its link: what the steps issued since the
-            last read point sent enters the down channel at this plant time."""
-            last = self.child.issued - 1
+        def _issue_ahead(self, t_next: float) -> None:
+            """Issue now the steps for the frame deliveries due up to the next frame: no packet
+            sent from then on can arrive before it, so which datagrams each read point of
+            ``advance_to`` will hand the companion, and when, is already known from the up
+            channel (its copies in flight, and which of them carry a new IMU). The companion
+            then works on a frame while the plant flies towards its delivery."""
+            ep = self.endpoint
+            dt = ep.plant.dt
+            end = _step_time(t_next, dt)
+            due = [(_step_time(d, dt), data) for d, data in ep.radio.up.schedule()]
+            due = [(s, data) for s, data in due if s <= end + 1e-12]
+            anchors = ep.anchors_ahead([data for _, data in due])
+            pending: list[bytes] = []
+            i = 0
+            while i < len(due):  # one read point per step time that delivers a new IMU
+                s = due[i][0]
+                anchored = False
+                while i < len(due) and due[i][0] == s:
+                    pending.append(due[i][1])
+                    anchored = anchored or anchors[i] is not None
+                    i += 1
+                if anchored:
+                    self._issue_for(s, pending)
+                    pending = []
+            if pending:  # the rest go at the frame
+                self._issue_for(end, pending)
+
+        def _issue_for(self, t: float, packets: list[bytes]) -> None:
+            for data in packets:
+                self.link.send_bytes(data)
+            self._ahead.append((t, packets, self._step()))
+
+        def _read_point(self, deliveries: list) -> None:
+            """Where the in-process plant reads its link (each return of ``advance_to``): what
+            the steps before it sent enters the down channel at this plant time. Deliveries
+            told ahead were sent then, and must be these."""
+            t = self.endpoint.t
+            ahead = self._ahead
+            if ahead and abs(ahead[0][0] - t) < 1e-9:
+                _, packets, last = ahead.popleft()
+                if packets != [d.data for d in deliveries]:
+                    raise RuntimeError(f"the lookahead told other deliveries at t = {t:.6f} s")
+            elif deliveries:
+                if ahead:
+                    raise RuntimeError(f"a delivery at t = {t:.6f} s the lookahead missed")
+                for d in deliveries:
+                    self.link.send_bytes(d.data)
+                last = self._step()
+            else:
+                last = ahead[0][2] - 1 if ahead else self.child.issued - 1
+            anchor = deliveries[-1].frame_usec if deliveries else None
             if last >= self._next_read_step:
-                self._groups.append(_Group(self.endpoint.t, last, anchor))
+                self._groups.append(_Group(t, last, anchor))
                 self._next_read_step = last + 1
             elif anchor is not None:  # no step, no answer
                 self.stats.lockstep_timeouts += 1

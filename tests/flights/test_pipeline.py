@@ -96,3 +96,38 @@ def test_with_down_link_latency_the_plant_runs_ahead_of_the_companion(monkeypatc
     # each setpoint taken at the last physics step before the 30 ms down-link latency ran
     # out, but the last, taken when the flight ended
     assert sum(abs(x - 0.029) < 1e-9 for x in lead) == len(lead) - 1
+
+
+def test_frame_deliveries_are_told_to_the_companion_a_frame_ahead(monkeypatch):
+    ahead = []
+
+    def spying(base):
+        cls = pipelined_server_class(base)
+
+        class Spy(cls):
+            def _issue_for(self, t, packets):
+                ahead.append((self.endpoint.t, t))
+                super()._issue_for(t, packets)
+        return Spy
+    monkeypatch.setattr(run_mod, "pipelined_server_class", spying)
+    _same_flight(hover("latency_ms = 20\njitter_ms = 3"))
+    assert len(ahead) >= 55  # every frame's delivery but the first's
+    assert all(0.0 < t - now <= 0.0231 for now, t in ahead)  # told 20-23 ms ahead
+
+
+def test_duplicates_frames_without_imu_and_corruption_fly_the_same_as_in_process(monkeypatch):
+    # duplicated copies and (at 19200 baud) frames that carry no IMU are told ahead too;
+    # a corrupting up link is not (whether a copy still carries its IMU needs decoding)
+    import dataclasses
+    build = run_mod.build_plant
+
+    def duplicating(sc, codec):
+        rig = build(sc, codec)
+        up = rig.radio.up
+        up.config = dataclasses.replace(up.config, duplicate=0.2)
+        return rig
+    monkeypatch.setattr(run_mod, "build_plant", duplicating)
+    b = _same_flight(hover("latency_ms = 15\nbaud = 19200"))
+    assert b.up_lost == 0 and b.latencies
+    monkeypatch.setattr(run_mod, "build_plant", build)
+    _same_flight(hover("latency_ms = 15\n[link.up]\ncorrupt = 0.002"))

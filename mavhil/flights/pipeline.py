@@ -1,13 +1,22 @@
 """A lockstep flight over UDP with the plant and the companion in two processes, overlapped.
 
-In lockstep the plant waits for the setpoint that answers each sensor frame. But a setpoint
-the companion sends at plant time ``T`` enters the down channel at ``T`` and cannot reach the
-plant before ``T + L_down`` (the channel's latency, ``sitl/radio.py``: jitter and the baud limit
-only add). So the plant need not wait at ``T``: it may run its physics up to the last step
-before ``T + L_down`` while the companion computes, then put the setpoint into the channel with
-the time ``T`` it would have had. This is the lookahead of conservative parallel discrete-event
-simulation (Chandy–Misra), and it changes no number: the flight is the same, step for step, as
-the in-process one, only the two programs' work runs on two cores at once.
+In lockstep the plant waits for the setpoint that answers each sensor frame. But both radio
+directions have a latency, and that is slack two processes can use (the lookahead of
+conservative parallel discrete-event simulation, Chandy–Misra):
+
+- **down**: a setpoint the companion sends at plant time ``T`` enters the down channel at ``T``
+  and cannot reach the plant before ``T + L_down`` (``sitl/radio.py``: jitter and the baud limit
+  only add). So the plant need not wait at ``T``: it runs its physics up to the last step before
+  ``T + L_down`` while the companion computes, then puts the setpoint into the channel with the
+  time ``T`` it would have had.
+- **up**: no packet the plant sends from the next frame on can arrive before that frame plus
+  ``L_up``, so once a frame is sampled the up channel's copies in flight already say which
+  datagrams the companion will be handed up to the next frame, and at which plant times. They
+  are told to the companion then (and checked against the real deliveries when the plant gets
+  there), so it works on a frame while the plant flies towards the frame's delivery.
+
+Neither changes a number: the flight is the same, step for step, as the in-process one; only
+the two programs' work runs on two cores at once.
 
 What keeps it exact:
 
@@ -28,8 +37,9 @@ What keeps it exact:
   times. One exception: RADIO_STATUS reports the down channel's losses, so with a lossy or
   corrupting down link the plant waits for pending setpoints before it samples a frame.
 
-With ``L_down = 0`` nothing overlaps and the parent waits at each read point, as a plain
-lockstep plant does. The parent ↔ child control pipe carries fixed-size records
+With no latency nothing overlaps and the parent waits at each read point, as a plain lockstep
+plant does; a corrupting up link is not told ahead (only decoding a damaged copy says whether it
+still carries its IMU). The parent ↔ child control pipe carries fixed-size records
 (:data:`STEP`, :data:`REPORT`) and one JSON report at the end.
 """
 
@@ -156,7 +166,9 @@ def _serve(node, vehicle: Gate, gcs: Gate, clock: list, control: int, out: int) 
 
 def _send_json(fd: int, obj) -> None:
     data = json.dumps(obj).encode()
-    os.write(fd, REPORT.pack(JSON, len(data)) + data)
+    buf = memoryview(REPORT.pack(JSON, len(data)) + data)
+    while buf:  # more than a pipe holds goes out in parts, as the parent reads
+        buf = buf[os.write(fd, buf):]
 
 
 def _read_exact(fd: int, n: int, timeout: float) -> bytes | None:
@@ -282,8 +294,8 @@ def pipelined_server_class(base):
     """A subclass of ``base`` (a SitlServer) whose lockstep clock runs the companion in a
     :class:`CompanionChild`, overlapped as the module docstring says. Attach ``child``,
     ``vehicle_gate`` (the plant link's transport, a :class:`Gate`), ``gcs_gate`` (the ground
-    station link's), ``companion_clock`` (the companion's clock, a callable) and ``record_gcs(chunks,
-    clock)`` before ``run()``; ``gcs_step()`` is the ground station's sync."""
+    station link's), ``companion_clock`` (the companion's clock, a callable) and
+    ``record_gcs(chunks, clock)`` before ``run()``; ``gcs_step()`` is the ground station's sync."""
 
     class PipelinedServer(base):
         child: CompanionChild

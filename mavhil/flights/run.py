@@ -438,7 +438,8 @@ def _companion_spec(sc: Scenario, mag_w) -> dict:
     """What the companion of a scenario is built from (JSON-able, for a child process)."""
     c = sc.companion
     tr = sc.trajectory
-    return {"airframe": sc.vehicle.airframe, "motor_tau": sc.vehicle.motor_tau, "controller": c.controller,
+    return {"airframe": sc.vehicle.airframe, "motor_tau": sc.vehicle.motor_tau,
+            "controller": c.controller,
             "estimator": c.estimator, "delay_compensation": c.delay_compensation,
             "motor_gain_estimation": c.motor_gain_estimation, "output": c.output,
             "mag_w": list(mag_w), "mode": sc.initial.mode, "name": sc.name,

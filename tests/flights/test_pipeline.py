@@ -131,3 +131,10 @@ def test_duplicates_frames_without_imu_and_corruption_fly_the_same_as_in_process
     assert b.up_lost == 0 and b.latencies
     monkeypatch.setattr(run_mod, "build_plant", build)
     _same_flight(hover("latency_ms = 15\n[link.up]\ncorrupt = 0.002"))
+
+
+def test_a_spawned_companion_child_flies_the_same(monkeypatch):
+    # with other threads about, forking is unsafe: the child is spawned (imports its own)
+    import threading
+    monkeypatch.setattr(threading, "active_count", lambda: 2)
+    _same_flight(hover("latency_ms = 20"))

@@ -63,7 +63,7 @@ FORCE_DISARM = 21196
 
 
 class FlightError(RuntimeError):
-    """A scripted flight could not run (a peer stopped answering, a thread died)."""
+    """A scripted flight could not run (a peer stopped answering, the companion process died)."""
 
 
 # ---------------------------------------------------------------- records

@@ -377,8 +377,9 @@ class AttitudeEkf:
         return True
 
     def _set_x(self, x: np.ndarray) -> None:
-        """Store x with q normalised (w ≥ 0), and P projected through the normalisation,
-        ``J = (I − q qᵀ) / |q|``, so no variance is left along the unit-norm direction."""
+        """Store x with q normalised (w ≥ 0: flipping q's sign flips its covariance with the
+        bias too), and P projected through the normalisation, ``J = (I − q qᵀ) / |q|``, so no
+        variance is left along the unit-norm direction."""
         x = x.tolist()
         self._store(x[:4], x[4], x[5], x[6])
 
@@ -388,11 +389,15 @@ class AttitudeEkf:
         n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
         w, qx, qy, qz = q[0] / n, q[1] / n, q[2] / n, q[3] / n
         b0, b1, b2 = b0 / n * n, b1 / n * n, b2 / n * n
-        if w < 0.0:
+        ekf = self._ekf
+        if w < 0.0:  # the same attitude as −q: x ← S x, P ← S P S with S = diag(−I₄, I₃)
             w, qx, qy, qz = -w, -qx, -qy, -qz
+            P = ekf.P.copy()
+            P[:4, 4:] *= -1.0
+            P[4:, :4] *= -1.0
+            ekf.P = P
         xl = [w, qx, qy, qz, b0, b1, b2]
         self._xl = xl
-        ekf = self._ekf
         ekf.x = np.array(xl).reshape(7, 1)
         if not project:
             return

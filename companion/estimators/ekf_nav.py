@@ -181,6 +181,10 @@ class NavEkf:
         qn = x[Q_]
         J4 = (np.eye(4) - np.outer(qn, qn)) / n
         P = self._ekf.P
+        if q[0] < 0.0:  # the same attitude as −q: its covariance with the rest flips with it
+            P = P.copy()
+            P[Q_, :] *= -1.0
+            P[:, Q_] *= -1.0
         P[Q_, :] = J4 @ P[Q_, :]
         P[:, Q_] = P[:, Q_] @ J4.T
         self._ekf.P = 0.5 * (P + P.T)

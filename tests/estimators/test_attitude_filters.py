@@ -161,3 +161,33 @@ def test_multirotor_accel_model_keeps_tilt_in_manoeuvres(kind, bench_flight):
 
 def test_nav_ekf_is_an_estimator():
     assert isinstance(NavEkf(NavEkfConfig()), Estimator)
+
+
+def test_attitude_ekf_does_not_depend_on_the_sign_of_its_quaternion():
+    """q and −q are one attitude: a filter holding the other sign (x_q → −x_q, and P's
+    quaternion–bias blocks negated with it) must give the same estimates. Heading south
+    (yaw ≈ π, w ≈ 0) the filter's own w ≥ 0 rule flips the sign back and forth."""
+    import copy
+
+    def south(t):
+        return 0.02 * math.sin(0.7 * t), 0.015 * math.sin(0.5 * t + 1.0), \
+            math.pi + 0.05 * math.sin(0.5 * t)
+    frames, truth = fly(12.0, south, Noise(gyro_bias=(0.02, -0.02, 0.02)), seed=14)
+    a = AttitudeEkf(AttitudeEkfConfig(q0=truth[0].q_wb))
+    for fr in frames[:300]:
+        a.update(fr, 0.02)
+    b = copy.deepcopy(a)
+    ekf = b._ekf
+    assert np.abs(ekf.P[:4, 4:]).max() > 1e-9  # there is a cross-covariance to get right
+    x = ekf.x.copy()
+    x[:4] *= -1.0
+    P = ekf.P.copy()
+    P[:4, 4:] *= -1.0
+    P[4:, :4] *= -1.0
+    ekf.x, ekf.P = x, P
+    b._xl = [float(v) for v in x[:, 0]]
+    for fr in frames[300:]:
+        ea, eb = a.update(fr, 0.02), b.update(fr, 0.02)
+        sign = 1.0 if ea.q_wb[0] * eb.q_wb[0] + ea.q_wb[1] * eb.q_wb[1] >= 0 else -1.0
+        np.testing.assert_allclose(ea.q_wb, [sign * c for c in eb.q_wb], atol=1e-9)
+        np.testing.assert_allclose(ea.gyro_bias_b, eb.gyro_bias_b, atol=1e-9)

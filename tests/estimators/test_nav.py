@@ -132,3 +132,32 @@ def test_gps_without_vertical_speed_still_tracks(manoeuvres):
     assert np.max(out[100:, 2]) < 1.0  # position, m
     assert np.max(out[100:, 3]) < 0.5  # velocity, m/s
     assert abs(e.altitude + truth[-1].p_w[2]) < 0.5
+
+
+def test_does_not_depend_on_the_sign_of_its_quaternion():
+    """q and −q are one attitude: a filter holding the other sign (x_q → −x_q, and P's rows
+    and columns of q negated with it) gives the same estimates. Heading south (w ≈ 0) the
+    filter's own w ≥ 0 rule flips the sign back and forth."""
+    import copy
+
+    from companion.estimators.ekf_nav import Q_
+
+    def south(t):
+        return 0.02 * math.sin(0.7 * t), 0.015 * math.sin(0.5 * t + 1.0), \
+            math.pi + 0.05 * math.sin(0.5 * t)
+    frames, truth = fly(12.0, south, Noise(gyro_bias=(0.02, -0.02, 0.02)), seed=15)
+    a = make(truth)
+    for fr in frames[:300]:
+        a.update(fr, 0.02)
+    b = copy.deepcopy(a)
+    ekf = b._ekf
+    x, P = ekf.x.copy(), ekf.P.copy()
+    x[Q_] *= -1.0
+    P[Q_, :] *= -1.0
+    P[:, Q_] *= -1.0
+    ekf.x, ekf.P = x, P
+    for fr in frames[300:]:
+        ea, eb = a.update(fr, 0.02), b.update(fr, 0.02)
+        sign = 1.0 if np.dot(ea.q_wb, eb.q_wb) >= 0 else -1.0
+        np.testing.assert_allclose(ea.q_wb, sign * np.asarray(eb.q_wb), atol=1e-9)
+        np.testing.assert_allclose(ea.p_w, eb.p_w, atol=1e-9)

@@ -75,9 +75,11 @@ def _matplotlib():
 
 
 def plot(result, path: str) -> None:
-    """Attitude and altitude against their targets, motor commands, latency, the 3-D path."""
+    """Attitude and altitude against their targets, motor commands, latency, the 3-D path
+    (with a ``[trajectory]``, its reference path and attitude dashed)."""
     import numpy as np
 
+    from mavhil.flights.score import altitude_targets, references
     from mavhil.geometry import quat_to_euler
 
     plt = _matplotlib()
@@ -85,6 +87,7 @@ def plot(result, path: str) -> None:
     t = np.asarray(log.t)
     eul = np.degrees([quat_to_euler(q) for q in log.q_wb])
     p = np.asarray(log.p_w)
+    refs = references(result, t)
     fig = plt.figure(figsize=(12, 10))
     ax = fig.add_subplot(3, 2, 1)
     for i, name in enumerate(("roll", "pitch", "yaw")):
@@ -94,12 +97,14 @@ def plot(result, path: str) -> None:
         te = np.degrees([quat_to_euler(x[1]) for x in log.targets])
         for i, name in enumerate(("roll", "pitch", "yaw")):
             ax.plot(tt, te[:, i], "--", label=f"{name} target")
+    if refs is not None:
+        for i, name in enumerate(("roll", "pitch", "yaw")):
+            ax.plot(t, np.degrees(refs[1][:, i]), ":", label=f"{name} reference")
     ax.set(title="attitude (deg)", xlabel="t (s)")
     ax.legend(fontsize=7)
     ax = fig.add_subplot(3, 2, 2)
     ax.plot(t, -p[:, 2], label="altitude")
-    from mavhil.flights.score import _altitude_targets
-    ax.plot(t, _altitude_targets(result, t), "--", label="target")
+    ax.plot(t, altitude_targets(result, t), "--", label="target")
     ax.set(title="altitude (m)", xlabel="t (s)")
     ax.legend(fontsize=7)
     ax = fig.add_subplot(3, 2, 3)
@@ -110,9 +115,14 @@ def plot(result, path: str) -> None:
     ax.legend(fontsize=7)
     ax = fig.add_subplot(3, 2, 4)
     ax.plot(t, np.asarray(log.latency) * 1e3)
+    ax.ticklabel_format(axis="y", useOffset=False)  # a lockstep latency is flat: no 1e-11 offset
     ax.set(title="loop latency (ms)", xlabel="t (s)")
     ax = fig.add_subplot(3, 2, 5, projection="3d")
-    ax.plot(p[:, 1], p[:, 0], -p[:, 2])
+    ax.plot(p[:, 1], p[:, 0], -p[:, 2], label="flown")
+    if refs is not None:
+        r = refs[0]
+        ax.plot(r[:, 1], r[:, 0], -r[:, 2], "--", label="reference")
+        ax.legend(fontsize=7)
     ax.set(title="path", xlabel="east (m)", ylabel="north (m)", zlabel="up (m)")
     fig.suptitle(f"{result.scenario.name} ({result.transport})")
     fig.tight_layout()

@@ -49,7 +49,7 @@ import numpy as np
 from mavhil.flights.run import FlightResult
 from mavhil.flights.scenario import Scenario
 
-__all__ = ["score", "summary_table", "to_jsonable", "segments"]
+__all__ = ["score", "summary_table", "to_jsonable", "segments", "references", "altitude_targets"]
 
 K_S, ALPHA_MAX, TILT_MAX = 1.0, 0.7, 0.6  # companion/control/pilot.py PilotGains defaults
 TAIL_S = 0.5
@@ -83,7 +83,7 @@ def segments(result: FlightResult) -> list[tuple[str, float, float]]:
     return out
 
 
-def _references(result: FlightResult, t: np.ndarray):
+def references(result: FlightResult, t: np.ndarray):
     """The trajectory's reference at each frame: positions (n × 3, NED), Euler angles (n × 3)
     and attitudes (n × 4); None without a trajectory."""
     tr = result.scenario.trajectory
@@ -97,10 +97,10 @@ def _references(result: FlightResult, t: np.ndarray):
     return p, e, q
 
 
-def _altitude_targets(result: FlightResult, t: np.ndarray) -> np.ndarray:
+def altitude_targets(result: FlightResult, t: np.ndarray) -> np.ndarray:
     sc = result.scenario
     target = np.full(len(t), np.nan)
-    refs = _references(result, t) if sc.trajectory is not None else None
+    refs = references(result, t) if sc.trajectory is not None else None
     if refs is not None:  # the reference height, until a kill or disarm
         target = -refs[0][:, 2]
         for tf, _, action in result.log.fired:
@@ -168,11 +168,11 @@ def score(result: FlightResult) -> dict:
     for k, (stick, att) in enumerate(zip(log.stick, log.attitude_cmd)):
         target_axis[k] = _thrust_axis(att)[0] if att is not None else _pilot_axis(stick[0],
                                                                                 stick[1])
-    refs = _references(result, t)
+    refs = references(result, t)
     if refs is not None:
         target_axis = _thrust_axis(refs[2])
     tilt_err = np.degrees(np.arccos(np.clip(np.sum(axis * target_axis, axis=1), -1.0, 1.0)))
-    alt_target = _altitude_targets(result, t)
+    alt_target = altitude_targets(result, t)
     if refs is not None:
         track = _tracking_errors(np.asarray(log.p_w), q, tilt, refs)
     scoring = sc.scoring

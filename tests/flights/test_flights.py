@@ -288,3 +288,16 @@ def test_the_published_pid_gains_diverge_outside_the_papers_conditions(edit):
     sc = _published(edit)
     f = score(run_scenario(sc, in_process=True))["flight"]
     assert f["crashed"] or f["max_tilt_deg"] > 30.0
+
+
+def test_plot_draws_a_trajectory_flight_with_its_reference(tmp_path):
+    pytest.importorskip("matplotlib")
+    from mavhil.flights.fly_cli import plot
+    text = scenario_path("trirotor-ellipse").read_text().replace("duration_s = 42.0",
+                                                                 "duration_s = 3.0")
+    result = run_scenario(parse_scenario(tomllib.loads(text), "ellipse.toml"), in_process=True)
+    out = tmp_path / "ellipse.png"
+    plot(result, str(out))
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+    import matplotlib.pyplot as plt
+    assert not plt.get_fignums()  # the figure was closed

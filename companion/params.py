@@ -1,7 +1,9 @@
 """The companion's parameters: every gain and limit, by a MAVLink name of at most 16 characters.
 
 A parameter is a float field of one of the gains/config dataclasses the flight stack holds; it
-is named ``PREFIX_FIELD`` (upper case) and set by rebuilding that dataclass with
+is named ``PREFIX_FIELD`` (upper case, the words of :data:`ABBREVIATIONS` shortened, so
+``FS_VEHICLE_TIMEOUT_S`` is ``FS_VEH_TMO_S``; a name still over 16 characters is an error,
+never cut) and set by rebuilding that dataclass with
 ``dataclasses.replace`` and handing it back to its owner, so a law never sees a half-updated
 gain set. Values outside ``[lo, hi]`` or not finite are refused, and nothing changes.
 Saved to and loaded from a TOML file ``{NAME = value}``.
@@ -18,7 +20,18 @@ from typing import Callable
 
 from mavhil.errors import ConfigError
 
-__all__ = ["Param", "ParamTable", "ParamError"]
+__all__ = ["Param", "ParamTable", "ParamError", "ABBREVIATIONS", "param_name"]
+
+#: words shortened in every parameter name (MAVLink allows 16 characters)
+ABBREVIATIONS = {"AFTER": "AFT", "ALTITUDE": "ALT", "BATTERY": "BAT", "CLIMB": "CLB",
+                 "HEADING": "HDG", "LAND": "LND", "MARGIN": "MRG", "RANGE": "RNG",
+                 "THRUST": "THR", "TIMEOUT": "TMO", "VEHICLE": "VEH"}
+
+
+def param_name(prefix: str, field: str) -> str:
+    """``PREFIX_FIELD`` in upper case with :data:`ABBREVIATIONS` applied word by word."""
+    words = f"{prefix}_{field}".upper().split("_")
+    return "_".join(ABBREVIATIONS.get(w, w) for w in words)
 
 
 class ParamError(ValueError):
@@ -64,7 +77,7 @@ class ParamTable:
                 continue
             if not math.isfinite(value):
                 continue
-            name = f"{prefix}_{f.name}".upper()[:16]
+            name = param_name(prefix, f.name)
 
             def setter(v, field_name=f.name):
                 set_obj(dataclasses.replace(get_obj(), **{field_name: v}))

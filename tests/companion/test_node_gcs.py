@@ -168,11 +168,11 @@ def test_param_request_list_returns_every_parameter_with_count_and_index(rig):
 
 def test_param_read_by_name_and_by_index(rig):
     names = rig.node.params.names()
-    rig.gcs.mav.param_request_read_send(1, 1, b"FS_GCS_TIMEOUT_S", -1)
+    rig.gcs.mav.param_request_read_send(1, 1, b"FS_GCS_TMO_S", -1)
     rig.poll_node()
     (v,) = _param_values(rig.gcs_msgs)
-    assert v.param_id == "FS_GCS_TIMEOUT_S" and v.param_value == pytest.approx(1.0)
-    assert v.param_index == names.index("FS_GCS_TIMEOUT_S")
+    assert v.param_id == "FS_GCS_TMO_S" and v.param_value == pytest.approx(1.0)
+    assert v.param_index == names.index("FS_GCS_TMO_S")
     rig.gcs.mav.param_request_read_send(1, 1, b"", 3)
     rig.poll_node()
     v = _param_values(rig.gcs_msgs)[-1]
@@ -182,14 +182,14 @@ def test_param_read_by_name_and_by_index(rig):
 def test_param_set_echoes_refusals_keep_the_old_value_and_the_file_reloads(tmp_path):
     path = tmp_path / "params.toml"
     with NodeRig(params_path=str(path)) as rig:
-        rig.gcs.mav.param_set_send(1, 1, b"FS_GCS_TIMEOUT_S", 2.5, ML.MAV_PARAM_TYPE_REAL32)
+        rig.gcs.mav.param_set_send(1, 1, b"FS_GCS_TMO_S", 2.5, ML.MAV_PARAM_TYPE_REAL32)
         rig.poll_node()
         v = _param_values(rig.gcs_msgs)[-1]
-        assert v.param_id == "FS_GCS_TIMEOUT_S" and v.param_value == pytest.approx(2.5)
+        assert v.param_id == "FS_GCS_TMO_S" and v.param_value == pytest.approx(2.5)
         assert rig.node.supervisor.config.gcs_timeout_s == pytest.approx(2.5)
         for bad in (math.nan, -1.0, 1e9):
             mark = len(rig.gcs_msgs)
-            rig.gcs.mav.param_set_send(1, 1, b"FS_GCS_TIMEOUT_S", bad,
+            rig.gcs.mav.param_set_send(1, 1, b"FS_GCS_TMO_S", bad,
                                        ML.MAV_PARAM_TYPE_REAL32)
             rig.poll_node()
             (echo,) = _param_values(rig.gcs_msgs[mark:])
@@ -200,7 +200,7 @@ def test_param_set_echoes_refusals_keep_the_old_value_and_the_file_reloads(tmp_p
         rig.gcs.mav.param_set_send(1, 1, b"TPD_K_PH", 0.5, ML.MAV_PARAM_TYPE_REAL32)
         rig.poll_node()
         assert rig.node.stack.law.gains.k_ph == pytest.approx(0.5)
-    assert "FS_GCS_TIMEOUT_S = 2.5" in path.read_text()
+    assert "FS_GCS_TMO_S = 2.5" in path.read_text()
     with NodeRig(params_path=str(path)) as again:
         assert again.node.supervisor.config.gcs_timeout_s == pytest.approx(2.5)
         assert again.node.stack.law.gains.k_ph == pytest.approx(0.5)
@@ -259,3 +259,24 @@ def test_attitude_output_takes_off_and_hovers_through_the_onboard_controller():
             alts.append(rig.altitude())
         assert all(abs(a - 2.0) < 0.2 for a in alts), (min(alts), max(alts))
         assert tilt_deg(rig.plant.truth().q_wb) < 3.0
+
+
+@pytest.mark.parametrize("airframe, controller", [
+    ("quad-1250", c) for c in ("pid", "quaternion", "nonlinear", "backstepping", "lqr")
+] + [("trirotor", "backstepping"), ("trirotor", "pid")])
+def test_parameter_names_fit_mavlink_whole_and_once(airframe, controller):
+    """Every name ≤ 16 characters by abbreviation (companion/params.py), never cut short."""
+    from mavhil.flights.run import _make_node
+    from companion.params import ABBREVIATIONS
+    node = _make_node({"airframe": airframe, "motor_tau": None, "controller": controller,
+                       "estimator": "nav" if airframe == "trirotor" else "complementary",
+                       "delay_compensation": True, "motor_gain_estimation": True,
+                       "output": "motors", "mag_w": [0.2, 0.0, 0.4], "mode": None,
+                       "name": "x", "trajectory": None}, None, None, lambda: 0.0)
+    names = node.params.names()
+    assert len(names) == len(set(names)) > 5
+    for name in names:
+        assert len(name) <= 16 and not name.endswith("_"), name
+        assert not any(word in ABBREVIATIONS for word in name.split("_")), name
+    if airframe == "quad-1250":
+        assert {"FS_VEH_TMO_S", "FLT_TAKEOFF_ALT", "FS_GCS_LND_AFT_S"} <= set(names)

@@ -111,7 +111,8 @@ class CompanionNode:
         def set_flight(config):
             stack.config = config
 
-        table.add_dataclass(prefix, lambda: stack.law.gains, set_law, skip=("mass",))
+        # the law's model (mass, inertia) is the airframe's, not a gain
+        table.add_dataclass(prefix, lambda: stack.law.gains, set_law, skip=("mass", "inertia"))
         if hasattr(stack, "alt_ctl"):  # the multirotor stack's outer loops
             table.add_dataclass("ALT", lambda: stack.alt_ctl.gains, set_alt, skip=("mass",))
             table.add_dataclass("PLT", lambda: stack.pilot.gains, set_pilot)

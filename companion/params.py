@@ -34,6 +34,10 @@ def param_name(prefix: str, field: str) -> str:
     return "_".join(ABBREVIATIONS.get(w, w) for w in words)
 
 
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 class ParamError(ValueError):
     pass
 
@@ -60,9 +64,13 @@ class ParamTable:
 
     def add_dataclass(self, prefix: str, get_obj, set_obj, lo: float = 0.0, hi: float = 1e4,
                       skip: tuple[str, ...] = ()) -> None:
-        """One parameter per float field of the dataclass ``get_obj()`` returns."""
+        """One parameter per float field of the dataclass ``get_obj()`` returns, and per
+        element of a tuple of floats (``_X``/``_Y``/``_Z`` for three, else ``_1``…``_n``:
+        BacksteppingGains.c_att gives BS_C_ATT_1…6); a nested dataclass adds its own."""
         for f in dataclasses.fields(get_obj()):
             value = getattr(get_obj(), f.name)
+            if f.name in skip:
+                continue
             if dataclasses.is_dataclass(value):  # nested gains, e.g. PidGains.roll: PID_ROLL_KP
 
                 def get_inner(n=f.name):
@@ -72,17 +80,38 @@ class ParamTable:
                     set_obj(dataclasses.replace(get_obj(), **{n: v}))
 
                 self.add_dataclass(f"{prefix}_{f.name}", get_inner, set_inner, lo, hi, skip)
-                continue
-            if f.name in skip or isinstance(value, bool) or not isinstance(value, (int, float)):
-                continue
+            elif _is_number(value):
+                self._add_field(prefix, f.name, get_obj, set_obj, lo, hi)
+            elif isinstance(value, tuple) and value and all(map(_is_number, value)):
+                self._add_elements(prefix, f.name, get_obj, set_obj, lo, hi)
+
+    def _add_field(self, prefix, field_name, get_obj, set_obj, lo, hi) -> None:
+        value = getattr(get_obj(), field_name)
+        if not math.isfinite(value):
+            return
+
+        def setter(v):
+            set_obj(dataclasses.replace(get_obj(), **{field_name: v}))
+
+        self.add(param_name(prefix, field_name), lambda: float(getattr(get_obj(), field_name)),
+                 setter, min(lo, value), max(hi, value))
+
+    def _add_elements(self, prefix, field_name, get_obj, set_obj, lo, hi) -> None:
+        values = getattr(get_obj(), field_name)
+        suffixes = "XYZ" if len(values) == 3 else [str(i + 1) for i in range(len(values))]
+        for i, (suffix, value) in enumerate(zip(suffixes, values)):
             if not math.isfinite(value):
                 continue
-            name = param_name(prefix, f.name)
 
-            def setter(v, field_name=f.name):
-                set_obj(dataclasses.replace(get_obj(), **{field_name: v}))
+            def getter(i=i):
+                return float(getattr(get_obj(), field_name)[i])
 
-            self.add(name, lambda n=f.name: float(getattr(get_obj(), n)), setter,
+            def setter(v, i=i):
+                old = getattr(get_obj(), field_name)
+                set_obj(dataclasses.replace(get_obj(),
+                                            **{field_name: old[:i] + (v,) + old[i + 1:]}))
+
+            self.add(param_name(prefix, f"{field_name}_{suffix}"), getter, setter,
                      min(lo, value), max(hi, value))
 
     def names(self) -> list[str]:

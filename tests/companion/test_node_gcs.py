@@ -280,3 +280,23 @@ def test_parameter_names_fit_mavlink_whole_and_once(airframe, controller):
         assert not any(word in ABBREVIATIONS for word in name.split("_")), name
     if airframe == "quad-1250":
         assert {"FS_VEH_TMO_S", "FLT_TAKEOFF_ALT", "FS_GCS_LND_AFT_S"} <= set(names)
+    # every law's gains, tuples included, one parameter per element
+    expected = {"backstepping": "BS_C_ATT_6", "nonlinear": "NL_K_RATE_Z", "lqr": "LQR_R_Z",
+                "pid": "PID_YAW_KD" if airframe == "quad-1250" else "PPID_KD_ATT_Z",
+                "quaternion": "TPD_K_PH"}[controller]
+    assert expected in names
+    assert not any("INERTIA" in n or n.endswith("_MASS") for n in names)
+
+
+def test_a_parameter_in_a_tuple_of_gains_sets_that_element_only():
+    from mavhil.flights.run import _make_node
+    node = _make_node({"airframe": "quad-1250", "motor_tau": None, "controller": "backstepping",
+                       "estimator": "complementary", "delay_compensation": True,
+                       "motor_gain_estimation": True, "output": "motors",
+                       "mag_w": [0.2, 0.0, 0.4], "mode": None, "name": "x",
+                       "trajectory": None}, None, None, lambda: 0.0)
+    before = node.stack.law.gains.c_att
+    assert node.params.set("BS_C_ATT_2", 7.5) == 7.5
+    after = node.stack.law.gains.c_att
+    assert after[1] == 7.5 and after[:1] + after[2:] == before[:1] + before[2:]
+    assert node.params.get("BS_C_ATT_2") == 7.5

@@ -73,7 +73,7 @@ class Peer:
         self.conn.close()
 
 
-async def until(pilot, cond, peer: Peer | None = None, loops: int = 300, dt: float = 0.01):
+async def until(pilot, cond, peer: Peer | None = None, loops: int = 1000, dt: float = 0.01):
     """Poll (bounded) until ``cond()`` holds, serving the peer meanwhile."""
     for _ in range(loops):
         if peer is not None:

@@ -13,8 +13,8 @@ The real pieces, wired as the programs wire them:
   plays the scenario's timeline.
 
 Two transports: **UDP** (loopback, ephemeral ports; the plant and the ground station in the
-calling process, the companion in a child process driven step by step, with the plant running
-ahead of it by the down link's latency: mavhil/flights/pipeline.py) and **in-process** (the
+calling process, the companion in a child process driven step by step, the two overlapped by
+the link's latencies: mavhil/flights/pipeline.py) and **in-process** (the
 same links over socket-free memory transports, everything in the calling thread: the plant's
 read of its link runs the companion on what it was sent). Both are deterministic under the seed
 and give the same flight (tests/flights/test_flights.py), because:
@@ -414,8 +414,9 @@ def run_scenario(scenario: Scenario, *, in_process: bool = False, tlog_dir: str 
     returns, also when it fails.
 
     Over UDP the companion runs in a child process. In lockstep (the default) the child is
-    driven step by step and the plant runs ahead of it by the down link's latency
-    (mavhil/flights/pipeline.py): the same flight as in-process, on two cores.
+    driven step by step, told each frame as soon as its delivery is certain, while the plant
+    runs on until a setpoint could be due (mavhil/flights/pipeline.py): the same flight as
+    in-process, on two cores.
     ``clock="realtime"`` (UDP only; for measuring the stack's own latency in real time, e.g.
     bench/closed_loop.py) paces the plant by the wall clock instead, and the child serves its
     sockets as ``mavhil companion`` does, on its own monotonic clock: not deterministic."""

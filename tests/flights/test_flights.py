@@ -17,10 +17,6 @@ from mavhil.flights.scenario import (bundled_scenarios, load_scenario, parse_sce
                                      scenario_path)
 from mavhil.flights.score import score, to_jsonable
 
-# Bundled scenarios whose criteria our controllers do not meet yet (the criteria are the
-# papers'; see each file). Strict: when one starts passing, the test says so.
-KNOWN_FAILING: dict[str, str] = {}
-
 BASE = """
 duration_s = 1.0
 [initial]
@@ -160,18 +156,9 @@ name = "roll"
 
 @pytest.mark.parametrize("name", bundled_scenarios())
 def test_every_bundled_scenario_meets_its_criteria_in_process(name):
-    if name in KNOWN_FAILING:
-        pytest.xfail(KNOWN_FAILING[name])
     rep = score(run_scenario(load_scenario(name), in_process=True))
     failed = [c for c in rep["criteria"] if not c["passed"]]
     assert rep["passed"], failed
-
-
-@pytest.mark.parametrize("name", sorted(KNOWN_FAILING))
-def test_known_failing_scenarios_still_fail(name):
-    """Strict: a known failure that starts passing must leave KNOWN_FAILING."""
-    rep = score(run_scenario(load_scenario(name), in_process=True))
-    assert not rep["passed"], f"{name} passes now: remove it from KNOWN_FAILING"
 
 
 def test_fly_json_shape(capsys):

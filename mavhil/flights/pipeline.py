@@ -194,7 +194,8 @@ class CompanionChild:
     spawned."""
 
     def __init__(self, spec: dict, error=RuntimeError):
-        method = "fork" if threading.active_count() == 1 else "spawn"
+        forkable = "fork" in multiprocessing.get_all_start_methods()  # not on Windows
+        method = "fork" if forkable and threading.active_count() == 1 else "spawn"
         ctx = multiprocessing.get_context(method)
         self._error = error
         child_control, self._control = ctx.Pipe(duplex=False)

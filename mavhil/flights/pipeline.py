@@ -113,10 +113,12 @@ class Gate:
 # ---------------------------------------------------------------- the child
 
 
-def _child_main(spec: dict, control, reports) -> None:
-    """The companion process: builds the node, sends its ports, then serves steps. The two
-    pipes (multiprocessing Connections, so that a spawned child gets them too) carry raw
-    fixed-size records on their descriptors: a tenth of the cost of their own framing."""
+def _child_main(spec: dict, control, reports, driven: bool) -> None:
+    """The companion process: builds the node, sends its ports, then serves, ``driven`` step
+    by step (lockstep) or freely on its own monotonic clock, as ``mavhil companion`` does (real
+    time). The two pipes (multiprocessing Connections, so that a spawned child gets them too)
+    carry raw fixed-size records on their descriptors: a tenth of the cost of their own
+    framing."""
     from mavhil.flights.run import _make_node
     from mavhil.link import open_link
 
@@ -126,13 +128,15 @@ def _child_main(spec: dict, control, reports) -> None:
              for role, c in (("vehicle", 191), ("gcs", 1))]
     out = reports.fileno()
     try:
-        for link in links:
-            link.transport = Gate(link.transport)
-        vehicle, gcs = links
         clock = [0.0]
-        node = _make_node(spec, vehicle, gcs, lambda: clock[0])
+        if driven:
+            for link in links:
+                link.transport = Gate(link.transport)
+        vehicle, gcs = links
+        node = _make_node(spec, vehicle, gcs, (lambda: clock[0]) if driven else time.monotonic)
         _send_json(out, {"vehicle": vehicle.local_address[1], "gcs": gcs.local_address[1]})
-        if _serve(node, vehicle.transport, gcs.transport, clock, control.fileno(), out):
+        serve = _serve_steps if driven else _serve_freely
+        if serve(node, clock, control.fileno(), out):
             _send_json(out, {"compute_us": node.stats.compute_us,
                              "setpoints": node.stats.setpoints})
     except BaseException:
@@ -145,8 +149,9 @@ def _child_main(spec: dict, control, reports) -> None:
             link.close()
 
 
-def _serve(node, vehicle: Gate, gcs: Gate, clock: list, control: int, out: int) -> bool:
+def _serve_steps(node, clock: list, control: int, out: int) -> bool:
     """Serve steps until told to stop (True) or the parent has gone (False)."""
+    vehicle, gcs = node.vehicle.transport, node.gcs.transport  # Gates
     while True:
         raw = _read_exact(control, STEP.size, WAIT_S * 6)
         if raw is None:  # the parent went away (its flight failed): nothing to report
@@ -162,6 +167,19 @@ def _serve(node, vehicle: Gate, gcs: Gate, clock: list, control: int, out: int) 
         clock[0] = c
         node.service()
         os.write(out, REPORT.pack(vehicle.written, gcs.written))
+
+
+def _serve_freely(node, clock: list, control: int, out: int, max_s: float = 600.0) -> bool:
+    """Serve both links as they have data until told to stop (True), the parent has gone
+    (False), or ``max_s`` of wall time."""
+    fds = [node.vehicle.fileno(), node.gcs.fileno(), control]
+    end = time.monotonic() + max_s
+    while time.monotonic() < end:
+        ready, _, _ = select.select(fds, [], [], 1.0)
+        if control in ready:  # the stop record, or the end of the pipe
+            return _read_exact(control, STEP.size, WAIT_S) is not None
+        node.service()
+    return True
 
 
 def _send_json(fd: int, obj) -> None:
@@ -187,20 +205,21 @@ def _read_exact(fd: int, n: int, timeout: float) -> bytes | None:
 
 
 class CompanionChild:
-    """The parent's handle on the child: ``step()`` issues a step, ``report()`` waits for the
-    next step's report; ``finish()`` stops it and returns its final figures; ``close()`` ends
-    it (killed if it has not exited within 5 s) and is safe to call twice. Forked when this
-    process has one thread (it then starts at once, with the imports already done), else
-    spawned."""
+    """The parent's handle on the child. ``driven`` (lockstep): ``step()`` issues a step,
+    ``report()`` waits for the next step's report; otherwise the child serves its sockets by
+    itself. ``finish()`` stops it and returns its final figures; ``close()`` ends it (killed if
+    it has not exited within 5 s) and is safe to call twice. Forked when this process has one
+    thread (it then starts at once, with the imports already done), else spawned."""
 
-    def __init__(self, spec: dict, error=RuntimeError):
+    def __init__(self, spec: dict, error=RuntimeError, driven: bool = True):
         forkable = "fork" in multiprocessing.get_all_start_methods()  # not on Windows
         method = "fork" if forkable and threading.active_count() == 1 else "spawn"
         ctx = multiprocessing.get_context(method)
         self._error = error
         child_control, self._control = ctx.Pipe(duplex=False)
         self._reports, child_reports = ctx.Pipe(duplex=False)
-        self.proc = ctx.Process(target=_child_main, args=(spec, child_control, child_reports),
+        self.proc = ctx.Process(target=_child_main,
+                                args=(spec, child_control, child_reports, driven),
                                 name="mavhil-fly-companion", daemon=True)
         self.proc.start()
         child_control.close()
@@ -213,6 +232,9 @@ class CompanionChild:
         except BaseException:
             self.close()
             raise
+
+    def alive(self) -> bool:
+        return self.proc.is_alive()
 
     def step(self, clock: float, n_vehicle: int, n_gcs: int) -> None:
         os.write(self._out, STEP.pack(clock, n_vehicle, n_gcs))

@@ -34,12 +34,9 @@ and HEARTBEAT modes as the ground station receives them.
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import select
 import socket
-import subprocess
 import sys
 import time
 from collections import deque
@@ -486,74 +483,6 @@ def _make_node(spec: dict, vehicle, gcs, wall, nominal=None):
     return CompanionNode(vehicle, gcs, stack, supervisor, output=spec["output"], wall=wall)
 
 
-def _companion_child() -> None:
-    """The companion process of a flight (``companion_process``): argv[1] the JSON spec.
-    Prints ``{"vehicle": port, "gcs": port}`` once its links are open, serves both until its
-    standard input closes (or 600 s of wall time), then prints ``{"compute_us": [...],
-    "setpoints": n}`` and exits."""
-    from mavhil.link import open_link
-
-    spec = json.loads(sys.argv[1])
-    tlogs = spec.get("tlogs", {})
-    vehicle = open_link("udpin:127.0.0.1:0", source_system=1, source_component=191,
-                        timesync_period_s=None, tlog=tlogs.get("vehicle"))
-    gcs = open_link("udpin:127.0.0.1:0", source_system=1, source_component=1,
-                    timesync_period_s=None, tlog=tlogs.get("gcs"))
-    try:
-        node = _make_node(spec, vehicle, gcs, time.monotonic)
-        print(json.dumps({"vehicle": vehicle.local_address[1], "gcs": gcs.local_address[1]}),
-              flush=True)
-        fds = [vehicle.fileno(), gcs.fileno(), sys.stdin.fileno()]
-        end = time.monotonic() + 600.0
-        while time.monotonic() < end:
-            ready, _, _ = select.select(fds, [], [], 1.0)
-            if fds[2] in ready:  # the parent closed our stdin (or went away): stop
-                break
-            node.service()
-        print(json.dumps({"compute_us": node.stats.compute_us,
-                          "setpoints": node.stats.setpoints}), flush=True)
-    finally:
-        vehicle.close()
-        gcs.close()
-
-
-class _CompanionProcess:
-    """The companion as a child process; ``close()`` ends it (stdin closed, then killed if it
-    has not exited within 5 s) and is safe to call twice."""
-
-    def __init__(self, spec: dict):
-        code = "from mavhil.flights.run import _companion_child; _companion_child()"
-        self.proc = subprocess.Popen([sys.executable, "-c", code, json.dumps(spec)],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-        self.ports = self._line(30.0)
-        self.final: dict | None = None
-
-    def _line(self, timeout: float) -> dict:
-        ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
-        line = self.proc.stdout.readline() if ready else ""
-        if not line:
-            raise FlightError(f"the companion process did not answer in {timeout:g} s "
-                              f"(exit code {self.proc.poll()})")
-        return json.loads(line)
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def finish(self) -> dict:
-        """Stop it and return its final report."""
-        self.proc.stdin.close()
-        self.final = self._line(10.0)
-        return self.final
-
-    def close(self) -> None:
-        p = self.proc
-        try:
-            p.communicate(timeout=5.0)  # closes its stdin, drains its stdout, waits
-        except (subprocess.TimeoutExpired, ValueError, OSError):
-            p.kill()
-            p.wait(5.0)
-
-
 def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
          closers: list, clock_kind: str = "lockstep") -> FlightResult:
     def tlog(role: str) -> str | None:
@@ -581,8 +510,7 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
         _pair(plant_link, node_vehicle)
         _pair(node_gcs, gcs_link)
     else:
-        child = (CompanionChild(spec, FlightError) if clock_kind == "lockstep"
-                 else _CompanionProcess(spec))
+        child = CompanionChild(spec, FlightError, driven=clock_kind == "lockstep")
         closers.append(child.close)
         ports = child.ports
         plant_link = keep(open_link(f"udpout:127.0.0.1:{ports['vehicle']}",

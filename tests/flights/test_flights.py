@@ -200,8 +200,8 @@ def _spy(monkeypatch, name):
     made = []
     real = getattr(run_mod, name)
 
-    def spy(*args):
-        made.append(real(*args))
+    def spy(*args, **kwargs):
+        made.append(real(*args, **kwargs))
         return made[-1]
     monkeypatch.setattr(run_mod, name, spy)
     return made
@@ -236,15 +236,15 @@ def test_a_companion_child_that_fails_is_reported_with_its_traceback(monkeypatch
 
 def test_a_real_time_companion_process_flies_and_is_ended_even_on_failure(monkeypatch):
     from mavhil.flights import run as run_mod
-    made = _spy(monkeypatch, "_CompanionProcess")
+    made = _spy(monkeypatch, "CompanionChild")
     sc = parse_scenario(tomllib.loads(SHORT), "short.toml")
     r = run_scenario(sc, clock="realtime")
     assert len(r.log.t) >= 100 and r.setpoints > 0 and r.compute_us and r.arrival_latencies
-    assert made[-1].proc.poll() is not None
+    assert not made[-1].proc.is_alive()
     monkeypatch.setattr(run_mod.ScriptedGcs, "turn", lambda *a: 1 / 0)
     with pytest.raises(ZeroDivisionError):
         run_scenario(sc, clock="realtime")
-    assert made[-1].proc.poll() is not None
+    assert not made[-1].proc.is_alive()
     with pytest.raises(ValueError):
         run_scenario(sc, in_process=True, clock="realtime")
 

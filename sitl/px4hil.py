@@ -312,26 +312,16 @@ class Px4HilServer(SitlServer):
     # ------------------------------------------------------------ reading
 
     def _read(self, wait: float, now=None, answer_usec: int | None = None) -> bool:
-        """Read what PX4 sent into the down channel; True if it holds a HIL_ACTUATOR_CONTROLS
-        (every chunk is looked at: over TCP a message may span two reads)."""
-        transport = self.link.transport
-        chunks = transport.read()
-        if not chunks and wait > 0.0:
-            ready, _, _ = select.select([transport.fileno()], [], [], wait)
-            if ready:
-                chunks = transport.read()
-        t = self.endpoint.t if now is None else now() if callable(now) else now
-        answered = False
-        for data in chunks:
-            if transport.kind == "udpin":
-                transport.set_peer(transport.last_source)
-            self.endpoint.receive(data, t)
-            if any(m.get_type() == "HIL_ACTUATOR_CONTROLS" for m in self._peek.decode(data)):
-                answered = True
+        """Read what PX4 sent into the down channel; True if it holds a HIL_ACTUATOR_CONTROLS."""
+        answered = super()._read(wait, now, answer_usec)
         if answered:
             self.px4.answers += 1
             self.live = True
         return answered
+
+    def _arrived(self, data: bytes, t: float, answer_usec: int | None) -> bool:
+        # every chunk is looked at, asked or not: over TCP a message may span two reads
+        return any(m.get_type() == "HIL_ACTUATOR_CONTROLS" for m in self._peek.decode(data))
 
     # ------------------------------------------------------------ lockstep
 

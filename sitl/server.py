@@ -186,14 +186,18 @@ class SitlServer:
             if transport.kind == "udpin":
                 transport.set_peer(transport.last_source)
             self.endpoint.receive(data, t)
-            ask = answer_usec is not None and not answered
-            if ask or self.record_arrivals:
-                msgs = self._look(data)
-                if self.record_arrivals:
-                    self._record_arrivals(msgs, t)
-                if ask:
-                    answered = self._answered(msgs, answer_usec)
+            answered = self._arrived(data, t, None if answered else answer_usec) or answered
         return answered
+
+    def _arrived(self, data: bytes, t: float, answer_usec: int | None) -> bool:
+        """Bytes that entered the down channel at ``t``: True if they answer ``answer_usec``
+        (None: not asked); records their setpoints' arrivals when asked to."""
+        if answer_usec is None and not self.record_arrivals:
+            return False
+        msgs = self._look(data)
+        if self.record_arrivals:
+            self._record_arrivals(msgs, t)
+        return answer_usec is not None and self._answered(msgs, answer_usec)
 
     def _look(self, data: bytes) -> list:
         """The messages in what the companion sent (parsed once: see ``_peek``)."""

@@ -180,6 +180,18 @@ def H_yaw(x: np.ndarray) -> np.ndarray:
                       (c * 2 * w + a * 4 * qz) / d, 0.0, 0.0, 0.0]])
 
 
+def mag_yaw(m_b, roll: float, pitch: float, mag_w) -> float:
+    """The heading the magnetometer gives at this roll and pitch: the field levelled,
+    ``m_h = Ry(pitch) Rx(roll) m_b``, then ``ψ = β_ref − β_h`` with β the horizontal bearings
+    of the reference field ``mag_w`` (NED) and of ``m_h``; rad, wrapped to ±π."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    mx, my, mz = m_b
+    y1 = cr * my - sr * mz
+    z1 = sr * my + cr * mz
+    x2 = cp * mx + sp * z1
+    return wrap_pi(math.atan2(mag_w[1], mag_w[0]) - math.atan2(y1, x2))
+
+
 def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, int]:
     """One EKF update for several measurement blocks ``(z, H, h, R, gate, angle)``.
 
@@ -471,7 +483,7 @@ class AttitudeEkf:
             self._rejected += 1
             return None
         roll, pitch, yaw = quat_to_euler(self.q_wb)
-        psi = self._mag_yaw(m_b, roll, pitch)
+        psi = mag_yaw(m_b, roll, pitch, self.config.mag_w)
         x = self._xl
         self._mag_psi = (roll, pitch, psi)
         return (np.array([psi]), H_yaw(x), h_yaw(x), self._R_mag, self._gate1, True)
@@ -526,16 +538,6 @@ class AttitudeEkf:
         ok = self._fuse([block])[0]
         self._mag_result(ok, dt)
         return ok
-
-    def _mag_yaw(self, m_b, roll, pitch) -> float:
-        # level the field: m_h = Ry(pitch) Rx(roll) m_b; ψ = β_ref − β_h
-        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-        mx, my, mz = m_b
-        y1 = cr * my - sr * mz
-        z1 = sr * my + cr * mz
-        x2 = cp * mx + sp * z1
-        mw = self.config.mag_w
-        return wrap_pi(math.atan2(mw[1], mw[0]) - math.atan2(y1, x2))
 
     def _reinit(self, f_b, m_b, keep_bias: bool = False) -> None:
         """Attitude from TRIAD on the low-passed accelerometer and the magnetometer."""

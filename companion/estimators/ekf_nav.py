@@ -38,9 +38,9 @@ from scipy.stats import chi2
 from companion.estimate import Estimate, EstimatorHealth
 from companion.estimators.altitude import pressure_altitude
 from companion.estimators.quest import accel_mag_quat
-from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite, wrap_pi
+from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite
 from companion.estimators.ekf_attitude import H_dir, H_yaw, gated_fuse, h_dir, h_yaw, \
-    quat_exp_jacobian, _lmat, _rmat
+    mag_yaw, quat_exp_jacobian, _lmat, _rmat
 from mavhil.geometry import IDENTITY, quat_exp, quat_mul, quat_to_euler
 from mavhil.measurements import SensorFrame
 
@@ -258,7 +258,7 @@ class NavEkf:
         if m is not None:
             if finite(m) and 5e-6 < math.sqrt(sum(v * v for v in m)) < 2e-4:
                 roll, pitch, _ = quat_to_euler(x[Q_])
-                psi = _mag_yaw(m, roll, pitch, c.mag_w)
+                psi = mag_yaw(m, roll, pitch, c.mag_w)
                 Hy = np.zeros((1, N))
                 Hy[0, Q_] = H_yaw(x[Q_])[0, :4]
                 blocks.append((np.array([psi]), Hy, h_yaw(x[Q_]),
@@ -378,12 +378,3 @@ class NavEkf:
         """RMS 1σ of the horizontal position, m."""
         P = self._ekf.P
         return math.sqrt(0.5 * (P[0, 0] + P[1, 1]))
-
-
-def _mag_yaw(m_b, roll, pitch, mag_w) -> float:
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    mx, my, mz = m_b
-    y1 = cr * my - sr * mz
-    z1 = sr * my + cr * mz
-    x2 = cp * mx + sp * z1
-    return wrap_pi(math.atan2(mag_w[1], mag_w[0]) - math.atan2(y1, x2))

@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
         print("mavhil fly: give a SCENARIO (file or bundled name) or --list", file=sys.stderr)
         return 2
     if args.plot:
-        _matplotlib()  # fail before flying, not after
+        require_matplotlib()  # fail before flying, not after
     sc = load_scenario(args.scenario)
     if getattr(args, "controller", None):
         sc = with_controller(sc, args.controller)
@@ -64,11 +64,13 @@ def run(args: argparse.Namespace) -> int:
     return 0 if report["passed"] else 1
 
 
-def _matplotlib():
+def require_matplotlib(command: str = "fly"):
+    """matplotlib.pyplot on the Agg back end, or a SystemExit that says how to install it."""
     try:
         import matplotlib
     except ImportError:
-        raise SystemExit("mavhil fly --plot needs matplotlib: pip install 'mavhil[plot]'") from None
+        raise SystemExit(f"mavhil {command} --plot needs matplotlib: "
+                         "pip install 'mavhil[plot]'") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
@@ -82,7 +84,7 @@ def plot(result, path: str) -> None:
     from mavhil.flights.score import altitude_targets, references
     from mavhil.geometry import quat_to_euler
 
-    plt = _matplotlib()
+    plt = require_matplotlib()
     log = result.log
     t = np.asarray(log.t)
     eul = np.degrees([quat_to_euler(q) for q in log.q_wb])

@@ -47,6 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from mavhil.flights.latency import (Thresholds, parse_setting, parse_sweep, run_sweep,
                                         sweep_table, to_json)
+    from mavhil.flights.fly_cli import require_matplotlib
     from mavhil.flights.scenario import load_scenario
 
     sweep = parse_sweep(args.sweep)
@@ -59,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         print("mavhil latency: --unstable-rms must be > 0", file=sys.stderr)
         return 2
     if args.plot:
-        _matplotlib()  # fail before flying, not after
+        require_matplotlib("latency")  # fail before flying, not after
     sc = load_scenario(args.scenario)
     comp = COMPENSATION[args.compensation]
     total = len(sweep.values) * len(comp)
@@ -91,16 +92,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _matplotlib():
-    try:
-        import matplotlib
-    except ImportError:
-        raise SystemExit("mavhil latency --plot needs matplotlib: pip install 'mavhil[plot]'") \
-            from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
 
 def plot(result, path: str) -> None:
     """Max tilt, attitude RMS, last-segment RMS and settling time, and the measured loop
@@ -108,7 +99,8 @@ def plot(result, path: str) -> None:
     crossed, degraded ones circled."""
     import math
 
-    plt = _matplotlib()
+    from mavhil.flights.fly_cli import require_matplotlib
+    plt = require_matplotlib("latency")
     p = result.sweep.parameter
     panels = [("max_tilt_deg", "max tilt (deg)"), ("attitude_rms_deg", "attitude RMS error (deg)"),
               ("last_rms_deg", "last-segment tilt RMS (deg)"), ("settle_s", "settling time (s)"),

@@ -261,18 +261,24 @@ def test_attitude_output_takes_off_and_hovers_through_the_onboard_controller():
         assert tilt_deg(rig.plant.truth().q_wb) < 3.0
 
 
+def _scenario_node(airframe: str, controller: str):
+    """The node a scripted flight builds (mavhil/flights/run.py), without links."""
+    import tomllib
+
+    from mavhil.flights.run import _companion_spec, _make_node
+    from mavhil.flights.scenario import parse_scenario
+    sc = parse_scenario(tomllib.loads(f'duration_s = 1.0\n[vehicle]\nairframe = "{airframe}"\n'
+                                      f'[companion]\ncontroller = "{controller}"\n'), "x.toml")
+    return _make_node(_companion_spec(sc, (0.2, 0.0, 0.4)), None, None, lambda: 0.0)
+
+
 @pytest.mark.parametrize("airframe, controller", [
     ("quad-1250", c) for c in ("pid", "quaternion", "nonlinear", "backstepping", "lqr")
 ] + [("trirotor", "backstepping"), ("trirotor", "pid")])
 def test_parameter_names_fit_mavlink_whole_and_once(airframe, controller):
     """Every name ≤ 16 characters by abbreviation (companion/params.py), never cut short."""
-    from mavhil.flights.run import _make_node
     from companion.params import ABBREVIATIONS
-    node = _make_node({"airframe": airframe, "motor_tau": None, "controller": controller,
-                       "estimator": "nav" if airframe == "trirotor" else "complementary",
-                       "delay_compensation": True, "motor_gain_estimation": True,
-                       "output": "motors", "mag_w": [0.2, 0.0, 0.4], "mode": None,
-                       "name": "x", "trajectory": None}, None, None, lambda: 0.0)
+    node = _scenario_node(airframe, controller)
     names = node.params.names()
     assert len(names) == len(set(names)) > 5
     for name in names:
@@ -289,12 +295,7 @@ def test_parameter_names_fit_mavlink_whole_and_once(airframe, controller):
 
 
 def test_a_parameter_in_a_tuple_of_gains_sets_that_element_only():
-    from mavhil.flights.run import _make_node
-    node = _make_node({"airframe": "quad-1250", "motor_tau": None, "controller": "backstepping",
-                       "estimator": "complementary", "delay_compensation": True,
-                       "motor_gain_estimation": True, "output": "motors",
-                       "mag_w": [0.2, 0.0, 0.4], "mode": None, "name": "x",
-                       "trajectory": None}, None, None, lambda: 0.0)
+    node = _scenario_node("quad-1250", "backstepping")
     before = node.stack.law.gains.c_att
     assert node.params.set("BS_C_ATT_2", 7.5) == 7.5
     after = node.stack.law.gains.c_att

@@ -78,18 +78,23 @@ def test_without_down_link_latency_nothing_overlaps_and_the_flight_is_the_same()
     _same_flight(hover("latency_ms = 0"))
 
 
+def _spy_on(monkeypatch, method: str, watch) -> None:
+    """The next flights' pipelined server calls ``watch(server, *args)`` before ``method``."""
+    def spying(base):
+        cls = pipelined_server_class(base)
+        real = getattr(cls, method)
+
+        def spied(self, *args):
+            watch(self, *args)
+            return real(self, *args)
+        return type("Spy", (cls,), {method: spied})
+    monkeypatch.setattr(run_mod, "pipelined_server_class", spying)
+
+
 def test_with_down_link_latency_the_plant_runs_ahead_of_the_companion(monkeypatch):
     lead = []  # per collected group: how far the plant had run past its read point [s]
 
-    def spying(base):
-        cls = pipelined_server_class(base)
-
-        class Spy(cls):
-            def _collect(self, group):
-                lead.append(self.endpoint.t - group.t)
-                super()._collect(group)
-        return Spy
-    monkeypatch.setattr(run_mod, "pipelined_server_class", spying)
+    _spy_on(monkeypatch, "_collect", lambda server, group: lead.append(server.endpoint.t - group.t))
     _same_flight(hover("[link.up]\nlatency_ms = 10\n[link.down]\nlatency_ms = 30\njitter_ms = 5"))
     assert len(lead) > 50
     assert max(lead) < 0.030  # never up to the earliest time the setpoint could be due
@@ -101,15 +106,7 @@ def test_with_down_link_latency_the_plant_runs_ahead_of_the_companion(monkeypatc
 def test_frame_deliveries_are_told_to_the_companion_a_frame_ahead(monkeypatch):
     ahead = []
 
-    def spying(base):
-        cls = pipelined_server_class(base)
-
-        class Spy(cls):
-            def _issue_for(self, t, packets):
-                ahead.append((self.endpoint.t, t))
-                super()._issue_for(t, packets)
-        return Spy
-    monkeypatch.setattr(run_mod, "pipelined_server_class", spying)
+    _spy_on(monkeypatch, "_issue_for", lambda server, t, _: ahead.append((server.endpoint.t, t)))
     _same_flight(hover("latency_ms = 20\njitter_ms = 3"))
     assert len(ahead) >= 55  # every frame's delivery but the first's
     assert all(0.0 < t - now <= 0.0231 for now, t in ahead)  # told 20-23 ms ahead

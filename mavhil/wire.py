@@ -26,7 +26,7 @@ from mavhil.measurements import (AttitudeSample, BaroSample, BatterySample, GpsS
                                  ImuSample, RangeSample)
 
 __all__ = [
-    "Home", "usec", "highres_imu", "decode_highres_imu", "attitude_quaternion",
+    "Home", "usec", "imu_fields", "highres_imu", "decode_highres_imu", "attitude_quaternion",
     "decode_attitude_quaternion", "distance_sensor", "decode_distance_sensor", "gps_raw_int",
     "decode_gps_raw_int", "battery_status", "decode_battery_status", "raw_rpm",
     "ARMED_FLAG", "HIGHRES_ACCEL", "HIGHRES_GYRO", "HIGHRES_MAG", "HIGHRES_BARO",
@@ -75,7 +75,11 @@ def msec(t: float) -> int:
 
 # ------------------------------------------------------------------ sensors, plant → companion
 
-def highres_imu(mav: M.MAVLink, imu: ImuSample, baro: BaroSample | None = None):
+def imu_fields(imu: ImuSample, baro: BaroSample | None = None) -> tuple:
+    """The fields HIGHRES_IMU and HIL_SENSOR share, in their order: time_usec, accel (m/s²),
+    gyro (rad/s), mag (gauss), abs_pressure (hPa), diff_pressure (0), pressure_alt (m, ISA),
+    temperature (°C), fields_updated (the two messages' flags have the same bits: accel, gyro
+    and mag always; the three baro bits only with a barometer reading)."""
     g, a, m = imu.gyro_b, imu.accel_b, imu.mag_b
     fields = HIGHRES_ACCEL | HIGHRES_GYRO | HIGHRES_MAG
     pressure = altitude = 0.0
@@ -84,9 +88,12 @@ def highres_imu(mav: M.MAVLink, imu: ImuSample, baro: BaroSample | None = None):
         fields |= HIGHRES_BARO
         pressure, temperature = baro.pressure / HPA, baro.temperature
         altitude = altitude_from_pressure(baro.pressure)
-    return mav.highres_imu_encode(
-        usec(imu.t), a[0], a[1], a[2], g[0], g[1], g[2],
-        m[0] / GAUSS, m[1] / GAUSS, m[2] / GAUSS, pressure, 0.0, altitude, temperature, fields)
+    return (usec(imu.t), a[0], a[1], a[2], g[0], g[1], g[2],
+            m[0] / GAUSS, m[1] / GAUSS, m[2] / GAUSS, pressure, 0.0, altitude, temperature, fields)
+
+
+def highres_imu(mav: M.MAVLink, imu: ImuSample, baro: BaroSample | None = None):
+    return mav.highres_imu_encode(*imu_fields(imu, baro))
 
 
 def decode_highres_imu(msg) -> tuple[ImuSample, BaroSample | None]:

@@ -63,7 +63,6 @@ import time
 from dataclasses import dataclass, field
 
 from mavhil import wire
-from mavhil.atmosphere import altitude_from_pressure
 from mavhil.link import Codec
 from mavhil.measurements import BaroSample, GpsSample, ImuSample
 from sitl.endpoint import MAV_TYPES, EndpointConfig, PlantEndpoint, refusal
@@ -83,6 +82,7 @@ __all__ = [
 M = wire.M
 
 # HIL_SENSOR fields_updated (MAVLink HIL_SENSOR_UPDATED_FLAGS)
+# (the same bits as HIGHRES_IMU's: mavhil.wire.imu_fields sets them for both)
 SENSOR_ACCEL = 0b111  # bits 0–2: xacc, yacc, zacc
 SENSOR_GYRO = 0b111 << 3  # bits 3–5
 SENSOR_MAG = 0b111 << 6  # bits 6–8
@@ -125,19 +125,7 @@ def hil_sensor(mav: M.MAVLink, imu: ImuSample, baro: BaroSample | None = None,
     reading: abs_pressure = p / 100 (hPa), pressure_alt = (T0/L)(1 − (p/p0)^(1/5.2561)) (m, ISA,
     mavhil.atmosphere), temperature = the baro's (°C); ``fields_updated`` has the accel, gyro
     and mag bits always and the three baro bits only then."""
-    a, g, m = imu.accel_b, imu.gyro_b, imu.mag_b
-    fields = SENSOR_ACCEL | SENSOR_GYRO | SENSOR_MAG
-    pressure = altitude = 0.0
-    temperature = imu.temperature
-    if baro is not None:
-        fields |= SENSOR_BARO
-        pressure, temperature = baro.pressure / wire.HPA, baro.temperature
-        altitude = altitude_from_pressure(baro.pressure)
-    gauss = wire.GAUSS
-    return mav.hil_sensor_encode(
-        wire.usec(imu.t), a[0], a[1], a[2], g[0], g[1], g[2],
-        m[0] / gauss, m[1] / gauss, m[2] / gauss, pressure, 0.0, altitude, temperature,
-        fields, sensor_id)
+    return mav.hil_sensor_encode(*wire.imu_fields(imu, baro), sensor_id)
 
 
 def hil_gps(mav: M.MAVLink, gps: GpsSample, home: wire.Home, satellites: int = 10,

@@ -291,15 +291,19 @@ class CompanionChild:
 # ---------------------------------------------------------------- the parent's clock
 
 
-def _step_time(t: float, dt: float) -> float:
-    """The physics step at which something due at ``t`` is handled: the first ``n dt`` with
+def _step_index(t: float, dt: float) -> int:
+    """The physics step at which something due at ``t`` is handled: the first n with
     ``t <= n dt + 1e-9`` (sitl/endpoint.py ``advance_to``, sitl/radio.py DELIVERY_EPS_S)."""
     n = max(0, math.ceil((t - 1e-9) / dt))
     while t > n * dt + 1e-9:
         n += 1
     while n > 0 and t <= (n - 1) * dt + 1e-9:
         n -= 1
-    return n * dt
+    return n
+
+
+def _step_time(t: float, dt: float) -> float:
+    return _step_index(t, dt) * dt
 
 
 class _Group:
@@ -330,7 +334,7 @@ def pipelined_server_class(base):
         def _run_lockstep(self) -> None:
             ep = self.endpoint
             up, down = ep.radio.up.config, ep.radio.down.config
-            self._lookahead = down.latency_s
+            self._down_latency = down.latency_s
             lossy = down.loss > 0.0 or down.corrupt > 0.0
             # the frames' deliveries can be told ahead unless the channel corrupts (then only
             # decoding the copy says whether it still carries its IMU) or has no latency
@@ -449,8 +453,7 @@ def pipelined_server_class(base):
             if not self._groups:
                 return None
             dt = self.endpoint.plant.dt
-            due = self._groups[0].t + self._lookahead
-            return (math.ceil(due / dt - 1e-6) - 1) * dt
+            return (_step_index(self._groups[0].t + self._down_latency, dt) - 1) * dt
 
         # -- taking the child's output
 

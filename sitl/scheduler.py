@@ -102,7 +102,7 @@ class StreamStats:
 
 class _Stream:
     __slots__ = ("spec", "index", "period", "k", "t0", "pending_since", "size", "stats",
-                 "offered", "name", "priority", "essential", "on_demand")
+                 "offered")
 
     def __init__(self, spec: StreamSpec, index: int):
         self.spec = spec
@@ -114,11 +114,6 @@ class _Stream:
         self.size: int | None = None  # last encoded size [bytes]
         self.stats = StreamStats()
         self.offered = False  # on-demand streams: a new value since the last plan
-        # the spec's fields, copied: plan() reads them for every stream every frame
-        self.name = spec.name
-        self.priority = spec.priority
-        self.essential = spec.essential
-        self.on_demand = spec.on_demand
 
 
 class FrameScheduler:
@@ -206,107 +201,98 @@ class FrameScheduler:
         frame = self.frame
         self.frame = frame + 1
         budget = self.frame_budget
-        credit = self.credit
         if budget is not None and self._t_prev is not None:
             dt = now - self._t_prev
             if dt > 0.0:
-                credit = min(self.capacity, credit + self.bytes_per_s * dt)
+                self.credit = min(self.capacity, self.credit + self.bytes_per_s * dt)
         self._t_prev = now
 
-        # which streams fall due now, and the candidates: essentials by priority, then the
-        # others (and one-shots) by aged priority. A candidate is a tuple that sorts by
-        # (priority, index) or (aged priority, priority, index); the index is unique, so the
-        # comparison never reaches the stream (or one-shot index) that follows it.
-        aging = self.aging
-        limit = now + _EPS
-        essential: list[tuple[int, int, _Stream]] = []
-        others: list[tuple[float, int, int, _Stream | None, int]] = []
+        # which streams fall due now
         for s in self._streams:
-            if s.on_demand:
-                due = s.offered
-                s.offered = False
+            if s.spec.on_demand:
+                due, s.offered = s.offered, False
             elif s.period is None:
                 due = True
             else:
                 if s.t0 is None:
                     s.t0 = now
                 due = False
-                t0, period = s.t0, s.period
-                k = s.k
-                while t0 + k * period <= limit:
-                    k += 1
+                while s.t0 + s.k * s.period <= now + _EPS:
+                    s.k += 1
                     due = True
-                s.k = k
-            since = s.pending_since
             if due:
                 s.stats.due += 1
-                if since is None:
-                    s.pending_since = since = frame
+                if s.pending_since is None:
+                    s.pending_since = frame
                 else:
                     s.stats.skipped += 1
-            if since is None:
+
+        # order: essentials by priority, then the others (and one-shots) by aged priority;
+        # each candidate is (stream, -1) or (None, index into the one-shot list)
+        aging = self.aging
+        essential: list[tuple[int, int, _Stream]] = []
+        others: list[tuple[float, int, int, _Stream | None, int]] = []
+        for s in self._streams:
+            if s.pending_since is None:
                 continue
-            p = s.priority
-            if s.essential:
+            p = s.spec.priority
+            if s.spec.essential:
                 essential.append((p, s.index, s))
             else:
-                others.append((p - aging * (frame - since), p, s.index, s, -1))
-        oneshots = self._oneshots
-        if oneshots:
-            n_streams = len(self._streams)
-            for j, (p, f0, _) in enumerate(oneshots):
-                others.append((p - aging * (frame - f0), p, n_streams + j, None, j))
-        if len(essential) > 1:
-            essential.sort()
-        if len(others) > 1:
-            others.sort()
-        order = [(e[2], -1) for e in essential]
-        order += [(e[3], e[4]) for e in others]
+                others.append((p - aging * (frame - s.pending_since), p, s.index, s, -1))
+        n_streams = len(self._streams)
+        for j, (p, f0, _) in enumerate(self._oneshots):
+            others.append((p - aging * (frame - f0), p, n_streams + j, None, j))
+        essential.sort(key=lambda e: e[:2])
+        others.sort(key=lambda e: e[:3])
+        order = [(e[2], -1) for e in essential] + [(e[3], e[4]) for e in others]
 
         out: list[tuple[str, bytes]] = []
         sent_oneshots: list[int] = []
-        limited = budget is not None
-        sent_bytes = 0
         for s, j in order:
             if s is None:  # a one-shot: its size is known
-                _, f0, packet = oneshots[j]
-                n = len(packet)
-                if limited and n > credit:
+                _, f0, packet = self._oneshots[j]
+                if budget is not None and len(packet) > self.credit:
                     break
-                st, wait = self.stats[ONESHOT], frame - f0
+                self._account(len(packet))
+                self._count(self.stats[ONESHOT], len(packet), frame - f0)
                 sent_oneshots.append(j)
                 out.append((ONESHOT, packet))
-            else:
-                name = s.name
-                if limited and s.size is not None and s.size > credit:
-                    break
-                packet = encode(name)
-                n = len(packet)
-                s.size = n
-                if n > self._max_size:
-                    self._max_size = n
-                if limited and n > credit and n - credit > 0.1 * n:
-                    break  # much larger than its last size: wait for credit (encode wasted)
-                st, wait = s.stats, frame - s.pending_since
-                s.pending_since = None
-                out.append((name, packet))
-            sent_bytes += n
-            if limited:
-                credit -= n
-            st.sent += 1
-            st.bytes += n
-            st.wait_frames += wait
-            if wait > st.max_wait_frames:
-                st.max_wait_frames = wait
-        self.credit = credit
-        self.bytes_sent += sent_bytes
+                continue
+            name = s.spec.name
+            if budget is not None and s.size is not None and s.size > self.credit:
+                break
+            packet = encode(name)
+            n = len(packet)
+            s.size = n
+            if n > self._max_size:
+                self._max_size = n
+            if budget is not None and n > self.credit and n - self.credit > 0.1 * n:
+                break  # much larger than its last size: wait for credit (encode wasted)
+            self._account(n)
+            self._count(s.stats, n, frame - s.pending_since)
+            s.pending_since = None
+            out.append((name, packet))
 
         if sent_oneshots:
             for j in sorted(sent_oneshots, reverse=True):
-                del oneshots[j]
+                del self._oneshots[j]
         for s in self._streams:
             if s.pending_since is not None:
                 s.stats.deferred += 1
-        if oneshots:
-            self.stats[ONESHOT].deferred += len(oneshots)
+        if self._oneshots:
+            self.stats[ONESHOT].deferred += len(self._oneshots)
         return out
+
+    @staticmethod
+    def _count(st: StreamStats, n: int, wait: int) -> None:
+        st.sent += 1
+        st.bytes += n
+        st.wait_frames += wait
+        if wait > st.max_wait_frames:
+            st.max_wait_frames = wait
+
+    def _account(self, n: int) -> None:
+        self.bytes_sent += n
+        if self.frame_budget is not None:
+            self.credit -= n

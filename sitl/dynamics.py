@@ -305,10 +305,6 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
     o = [f"o{i}" for i in range(n)]
     tup = lambda names: ", ".join(names) + ("," if len(names) == 1 else "")  # noqa: E731
 
-    # equal coefficients give equal values: one name for both
-    gy_name = "gx" if gxc == gyc else "gy"
-    dy_name = "dx" if lin[1] == lin[0] else "dy"
-
     def loads(p: str, speeds: list[str], cubes: bool = False) -> list[str]:
         """Lines for the loads at one stage point p (names f?p, m?p, g?p, d?p, cubes)."""
         out = [f"    {'; '.join(f'q{i}{p} = {s} * {s}' for i, s in enumerate(speeds))}"]
@@ -318,21 +314,21 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
             if expr is not None:
                 out.append(f"    {name}{p} = {expr}")
         if j_r and (gxc or gyc):
-            # Ω_r = Σ s_i Ω_i, written into the (one or two) terms that use it; gy is gx when
-            # the coefficients are equal (then only gx exists, see ``gy_name``)
             wr = _combination([float(s) for s in spins], speeds) or "0.0"
+            out.append(f"    wr{p} = {wr}")
             if gxc:
-                out.append(f"    gx{p} = {gxc!r} * ({wr})")
-            if gyc and gy_name == "gy":
-                out.append(f"    gy{p} = {gyc!r} * ({wr})")
+                out.append(f"    gx{p} = {gxc!r} * wr{p}")
+            if gyc:
+                out.append(f"    gy{p} = gx{p}" if gyc == gxc else f"    gy{p} = {gyc!r} * wr{p}")
         if kd:
-            total = " + ".join(speeds)  # Ω_Σ, written into the drag terms that use it
+            out.append(f"    os{p} = {' + '.join(speeds)}")
             for axis in (0, 1):
                 ax = "xy"[axis]
-                if axis == 1 and dy_name == "dx":
-                    continue
-                out.append(f"    d{ax}{p} = {lin[axis]!r} + {kd!r} * ({total})"
-                           if lin[axis] else f"    d{ax}{p} = {kd!r} * ({total})")
+                if axis == 1 and lin[1] == lin[0]:
+                    out.append(f"    dy{p} = dx{p}")
+                else:
+                    out.append(f"    d{ax}{p} = {lin[axis]!r} + {kd!r} * os{p}"
+                               if lin[axis] else f"    d{ax}{p} = {kd!r} * os{p}")
         if cubes:
             out.append(f"    cubes = {' + '.join(f'{sq[i]} * {speeds[i]}' for i in range(n))}")
         return out
@@ -368,7 +364,7 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
             out.append(f"    {u} = r0{axis} * {ex} + r1{axis} * {ey} + r2{axis} * {ez}")
             parts = []
             if axis < 2 and kd:
-                parts.append(f"{dy_name if axis == 1 else 'dx'}{p}")
+                parts.append(f"d{a}{p}")
             elif lin[axis]:
                 parts.append(repr(lin[axis]))
             if quad[axis]:
@@ -387,17 +383,12 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
         mx = f"mx{p}" if have["mx"] else "0.0"
         my = f"my{p}" if have["my"] else "0.0"
         mz = f"mz{p}" if have["mz"] else "0.0"
-        gx_term = f"gx{p}{_signed(-kx, wz)}"
-        gy_term = f"{gy_name}{p}{_signed(ky, wz)}"
-        if gyro_x and gyro_y and gx_term == gy_term:  # a symmetric airframe: compute it once
-            out.append(f"    gw = {gx_term}")
-            gx_term = gy_term = "gw"
         if gyro_x:
-            out.append(f"    aw{k}x = {mx} + {wy} * ({gx_term})")
+            out.append(f"    aw{k}x = {mx} + {wy} * (gx{p}{_signed(-kx, wz)})")
         else:
             out.append(f"    aw{k}x = {mx}{_signed(-kx, f'{wy} * {wz}')}")
         if gyro_y:
-            out.append(f"    aw{k}y = {my} - {wx} * ({gy_term})")
+            out.append(f"    aw{k}y = {my} - {wx} * (gy{p}{_signed(ky, wz)})")
         else:
             out.append(f"    aw{k}y = {my}{_signed(-ky, f'{wz} * {wx}')}")
         out.append(f"    aw{k}z = {mz}{_signed(-kz, f'{wx} * {wy}')}")
@@ -416,6 +407,10 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
     h2, h4 = 0.5 * h, 0.25 * h
     S = (("svx", "svy", "svz"), ("sqw", "sqx", "sqy", "sqz"), ("swx", "swy", "swz"))
     Y = (("vx", "vy", "vz"), ("qw", "qx", "qy", "qz"), ("wx_", "wy_", "wz_"))
+    load_names = [f"{a}{{p}}" for a, ok in
+                  (("fx", have["fx"]), ("fy", have["fy"]), ("fz", have["fz"]),
+                   ("mx", have["mx"]), ("my", have["my"]), ("mz", have["mz"]),
+                   ("gx", gyro_x), ("gy", gyro_y), ("dx", bool(kd)), ("dy", bool(kd))) if ok]
     L: list[str] = [
         "def run(n, y, omega, base, soc, v, lo, hi, oa, ob):",
         "    px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx_, wy_, wz_ = y",
@@ -434,20 +429,17 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
         f"    r = v / {vn!r}",
         f"    ch = r - r * {eh!r}; cf = r - r * {ef!r}",
         "    " + "; ".join(f"h{i} = o{i} * {eh!r} + b{i} * ch" for i in range(n)),
-        # the end speeds overwrite the start speeds (the mid speeds are computed first)
-        "    " + "; ".join(f"o{i} = o{i} * {ef!r} + b{i} * cf" for i in range(n)),
+        "    " + "; ".join(f"e{i} = o{i} * {ef!r} + b{i} * cf" for i in range(n)),
     ]
     body += loads("M", [f"h{i}" for i in range(n)])
+    body += loads("E", [f"e{i}" for i in range(n)], cubes=True)
     body += stage(1, "S", *Y, with_rot=False)
     body += nxt(1, "", repr(h4))
     body += stage(2, "M", *S, with_rot=True)
     body += nxt(2, "", repr(h4))
     body += stage(3, "M", *S, with_rot=True)
     body += nxt(3, "2.0 * ", repr(h2))
-    # the start loads are no longer needed: the end loads take their names, and are the
-    # next step's start loads
-    body += loads("S", o, cubes=True)
-    body += stage(4, "S", *S, with_rot=True)
+    body += stage(4, "E", *S, with_rot=True)
     third = repr(1.0 / 3.0)
     body += [f"    s{a} = av1{a} + av4{a} + 2.0 * (av2{a} + av3{a})" for a in "xyz"]
     body += [f"    p{a} = p{a} + {h!r} * v{a} + {h / 3.0!r} * (av1{a} + av2{a} + av3{a})"
@@ -462,7 +454,11 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
     body += [
         "    s = 1.0 / hypot(qw, qx, qy, qz)",
         "    qw = qw * s; qx = qx * s; qy = qy * s; qz = qz * s",
+        f"    {tup(o)} = {tup([f'e{i}' for i in range(n)])}",
     ]
+    if load_names:
+        body.append(f"    {', '.join(x.format(p='S') for x in load_names)} = "
+                    f"{', '.join(x.format(p='E') for x in load_names)}")
     # the battery delivers the rotors' power at the end speeds (Battery.update)
     body += ["    if not lo <= soc < hi:",
              "        lo, hi, oa, ob = segment(soc)",

@@ -200,12 +200,9 @@ class PlantEndpoint:
                 self.scheduler.offer(name)
         packets = self.scheduler.plan(plant.t, self._encode)
         if packets:
-            blob = b"".join([p for _, p in packets])
-            anchor = self.ANCHOR
-            for name, _ in packets:
-                if name == anchor:
-                    self._frame_usec[blob] = wire.usec(sample.imu.t)
-                    break
+            blob = b"".join(p for _, p in packets)
+            if any(name == self.ANCHOR for name, _ in packets):
+                self._frame_usec[blob] = wire.usec(sample.imu.t)
             self.radio.up.send(blob, plant.t)
         return sample
 

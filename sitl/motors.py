@@ -72,7 +72,7 @@ class Motors:
     def set_command(self, u: Sequence[float], armed: bool) -> None:
         """Hold commands u_i (clamped to [0, 1]); disarmed, every target speed is 0."""
         spec, vn = self.spec, self.v_nominal
-        self.u = tuple([0.0 if x < 0.0 else 1.0 if x > 1.0 else float(x) for x in u])
+        self.u = tuple(0.0 if x < 0.0 else 1.0 if x > 1.0 else float(x) for x in u)
         if len(self.u) != self.n:
             raise ValueError(f"motor commands: need {self.n}, got {len(self.u)}")
         self.armed = bool(armed)
@@ -80,8 +80,7 @@ class Motors:
         # Open loop: target = (V / V_nom) · min(a_i f_mot(u_i, V_nom), Ω_max): both the speed
         # and its limit scale with V, so the voltage factor is applied per step.
         if armed:
-            speed = spec.speed
-            self._omega_cmd = cmd = [speed(x, vn, vn) for x in self.u]
+            self._omega_cmd = cmd = [spec.speed(x, vn, vn) for x in self.u]
             w_max = spec.omega_max
             self._base = [min(a * w, w_max) for a, w in zip(self.gains, cmd)]
         else:

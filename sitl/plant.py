@@ -232,48 +232,15 @@ class Plant:
         self._run(1)
 
     def _run(self, n: int) -> None:
-        """n physics steps: through the fused flight loop while it applies, at rest on the
-        ground with the rotors stopped in one go, else one by one."""
+        """n physics steps: through the fused flight loop while it applies, else one by one."""
         while n > 0:
-            if self.ground.on_ground:
-                if self._resting():
-                    self._rest(n)
-                    return
-                self._step()
-                n -= 1
-            elif (self._flight is not None and self.motors._open
+            if (self._flight is not None and self.motors._open and not self.ground.on_ground
                     and self.t >= self._disturbed_until):
                 n -= self._fly(n if self._batch_sensors is not None or self.sensors is None
                                else 1)
             else:
                 self._step()
                 n -= 1
-
-    def _resting(self) -> bool:
-        """On the ground with nothing that moves: rotors stopped and commanded to stay so
-        (open loop), tilts at their targets, steady air, no disturbance pending, the battery
-        unloaded (V = OCV, I = 0). Then a step of ``_step`` changes nothing but the time
-        (zero loads: held; zero power: V, I and soc stay) and feeds the sensors the same
-        truth, which ``_rest`` does for many steps at once."""
-        motors, battery = self.motors, self.battery
-        return (motors._open and self._static_wind is not None
-                and self.t >= self._disturbed_until
-                and not any(self._omega) and not any(motors._base)
-                and (not self._tilting or self._tilts == self._tilt_target)
-                and battery.current == 0.0 and battery.voltage == battery.ocv())
-
-    def _rest(self, n: int) -> None:
-        """n steps at rest (see ``_resting``): the same results as n calls of ``_step``."""
-        self._steps += n
-        self.t = self._steps * self.dt
-        sensors = self.sensors
-        if sensors is not None:
-            y = self._y
-            omega_b, f_b, speeds = (y[10], y[11], y[12]), self._specific_force(), \
-                tuple(self._omega)
-            accumulate = sensors.accumulate  # per step, so the sums add up as _step's do
-            for _ in range(n):
-                accumulate(omega_b, f_b, speeds)
 
     def _fly(self, n: int) -> int:
         """Up to n steps of the fused loop (see ``make_flight``); returns the steps taken."""

@@ -181,14 +181,10 @@ class MotorGainEstimator:
         while len(win) > 1 and win[1][0] <= start - 1.0:
             win.popleft()  # long gone (kept a second beyond the window: latency changes)
         spread, limit, cut = [0.0] * n, [False] * n, False
-        # the command in effect when the window opens: the last entry answered before start,
-        # searched from the newest end (entries come in answer-time order, and the window
-        # holds a second more than it needs, so a scan from the front walks ~50 entries)
         j0 = 0
-        for j in range(len(win) - 1, -1, -1):
-            if win[j][0] < start:
-                j0 = j
-                break
+        for j, entry in enumerate(win):
+            if entry[0] < start:
+                j0 = j  # the command in effect when the window opens
         for j in range(j0, len(win)):
             ta, f, lim, sat = win[j]
             cut = cut or sat

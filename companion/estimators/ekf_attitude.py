@@ -400,7 +400,6 @@ class AttitudeEkf:
         as it is when not ``project``."""
         n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
         w, qx, qy, qz = q[0] / n, q[1] / n, q[2] / n, q[3] / n
-        b0, b1, b2 = b0 / n * n, b1 / n * n, b2 / n * n
         ekf = self._ekf
         if w < 0.0:  # the same attitude as −q: x ← S x, P ← S P S with S = diag(−I₄, I₃)
             w, qx, qy, qz = -w, -qx, -qy, -qz

@@ -35,6 +35,7 @@ import tomllib
 import mavhil  # noqa: F401
 from mavhil.flights.run import run_scenario
 from mavhil.flights.scenario import parse_scenario
+from mavhil.link.wait import DEFAULT_SPIN_S
 
 FLIGHT = """
 name = "bench"
@@ -77,12 +78,15 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration-s", type=float, default=30.0)
     p.add_argument("--realtime-s", type=float, default=10.0)
+    p.add_argument("--spin-ms", type=float, default=DEFAULT_SPIN_S * 1e3,
+                   help="both sides' polling window in real time (0: sleep)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args()
     sc = scenario(a.duration_s)
     udp = run_scenario(sc, in_process=False)
     inproc = run_scenario(sc, in_process=True)
-    rt = run_scenario(scenario(a.realtime_s), in_process=False, clock="realtime")
+    rt = run_scenario(scenario(a.realtime_s), in_process=False, clock="realtime",
+                      spin_s=a.spin_ms * 1e-3)
     configured = (sc.link.up.latency_ms + sc.link.down.latency_ms) * 1e-3
     applied = [(x - configured) * 1e3 for x in rt.latencies]
     added = [(x - sc.link.up.latency_ms * 1e-3) * 1e3 for x in rt.arrival_latencies]

@@ -6,11 +6,14 @@ import argparse
 import sys
 
 from mavhil.config import load_toml
+from mavhil.errors import ConfigError
+from mavhil.link.wait import DEFAULT_SPIN_S
 
 DEFAULTS = {"vehicle": "udpin:127.0.0.1:14540", "gcs": "udpout:127.0.0.1:14550",
             "output": "motors", "airframe": "quad-1250", "estimator": "complementary",
             "controller": "quaternion", "params": None, "signing_key": None, "tlog": None,
-            "duration_s": None, "delay_compensation": True}
+            "duration_s": None, "delay_compensation": True,
+            "spin_ms": DEFAULT_SPIN_S * 1e3}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -37,6 +40,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-delay-compensation", dest="delay_compensation", action="store_false",
                    default=S, help="do not predict the estimate forward by the loop latency")
     p.add_argument("--duration-s", type=float, default=S, help="stop after this much wall time")
+    p.add_argument("--spin-ms", type=float, default=S, metavar="MS",
+                   help="poll instead of sleeping within MS either side of when the next "
+                        "sensor frame is due: a sleeping core takes ~0.4 ms to wake on a VM; "
+                        "0 = always sleep (default 1)")
 
 
 def settings(args: argparse.Namespace) -> dict:
@@ -54,6 +61,10 @@ def build(s: dict):
     from mavhil.airframe import load_airframe
     from mavhil.link import Signing, open_link
 
+    spin = s["spin_ms"]
+    if not (isinstance(spin, (int, float)) and 0 <= spin <= 20):
+        raise ConfigError("companion", "spin_ms",
+                          f"must be a number of ms in [0, 20], got {spin!r}")
     airframe = load_airframe(s["airframe"])
     if airframe.tilting:  # fully actuated: backstepping pose control, nonlinear allocation
         from companion.trirotor import TriRotorStack, pose_law
@@ -69,7 +80,8 @@ def build(s: dict):
                         tlog=f"{tlog}.vehicle.tlog" if tlog else None, timesync_period_s=1.0)
     gcs = open_link(s["gcs"], source_system=1, source_component=1, signing=signing,
                     tlog=f"{tlog}.gcs.tlog" if tlog else None, timesync_period_s=None)
-    return CompanionNode(vehicle, gcs, stack, output=s["output"], params_path=s["params"])
+    return CompanionNode(vehicle, gcs, stack, output=s["output"], params_path=s["params"],
+                         spin_s=s["spin_ms"] * 1e-3)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,12 +16,15 @@ ATTITUDE_QUATERNION, ATTITUDE_TARGET, LOCAL_POSITION_NED, SERVO_OUTPUT_RAW, NAME
 
 Time: the companion's clock is the plant time of the newest sensor frame plus the wall time
 since it arrived, so in lockstep the failsafes count plant time and in real time wall time.
+
+Waiting (:meth:`poll`, real time): the next frame is due one frame interval after the last
+one arrived; within ``spin_s`` either side of that the node polls its links instead of
+sleeping (mavhil/link/wait.py: a halted virtual CPU takes ~0.4 ms to wake for a datagram).
 """
 
 from __future__ import annotations
 
 import math
-import select
 import time
 from dataclasses import dataclass, field, replace
 
@@ -31,6 +34,7 @@ from companion.params import ParamError, ParamTable
 from mavhil import wire
 from mavhil.geometry import quat_to_euler
 from mavhil.link import Link
+from mavhil.link.wait import wait_readable
 from mavhil.measurements import SensorFrame
 
 __all__ = ["CompanionNode", "NodeStats"]
@@ -59,13 +63,14 @@ class NodeStats:
 class CompanionNode:
     def __init__(self, vehicle: Link, gcs: Link | None, stack: FlightStack,
                  supervisor: Supervisor | None = None, *, output: str = "motors",
-                 params_path: str | None = None, wall=time.monotonic):
+                 params_path: str | None = None, wall=time.monotonic, spin_s: float = 0.0):
         if output not in ("motors", "attitude"):
             raise ValueError(f"output must be motors or attitude, got {output!r}")
         self.vehicle, self.gcs, self.stack = vehicle, gcs, stack
         self.supervisor = supervisor or Supervisor()
         self.output = output
         self.wall = wall
+        self.spin_s = spin_s
         self.stats = NodeStats()
         self.params = self._make_params()
         self.params_path = params_path
@@ -83,6 +88,7 @@ class CompanionNode:
         self._gcs_target: tuple | None = None  # (q_d, thrust or None, held until) from the GCS
         self._battery_v: float | None = None
         self._last_frame_t: float | None = None
+        self._frame_interval: float | None = None  # s, between the last two sensor frames
         self._param_cursor: int | None = None
 
     def _make_params(self) -> ParamTable:
@@ -134,10 +140,22 @@ class CompanionNode:
             self.poll(0.05)
         return self.stats
 
-    def poll(self, timeout: float) -> None:
+    def poll(self, timeout: float, also: tuple[int, ...] = ()) -> list[int]:
+        """Wait up to ``timeout`` s for either link (or a descriptor of ``also``), then
+        :meth:`service`; returns the descriptors of ``also`` that are readable."""
         links = [self.vehicle] + ([self.gcs] if self.gcs is not None else [])
-        ready, _, _ = select.select([link.fileno() for link in links], [], [], timeout)
+        ready = wait_readable([link.fileno() for link in links] + list(also), timeout,
+                              *self.spin_window())
         self.service()
+        return [fd for fd in also if fd in ready]
+
+    def spin_window(self) -> tuple[float | None, float | None]:
+        """Wall times between which to poll rather than sleep: ``spin_s`` either side of when
+        the next sensor frame is due (None, None: no frame yet, or no spinning)."""
+        if not self.spin_s > 0.0 or self._frame_interval is None:
+            return None, None
+        due = self._plant_wall + self._frame_interval
+        return due - self.spin_s, due + self.spin_s
 
     def service(self) -> None:
         """Handle what both links hold now, then the housekeeping: :meth:`poll` without the
@@ -212,6 +230,7 @@ class CompanionNode:
         self._plant_t, self._plant_wall = imu.t, self.wall()
         self._last_sensor = imu.t
         dt = 0.02 if self._last_frame_t is None else min(0.1, max(1e-3, imu.t - self._last_frame_t))
+        self._frame_interval = None if self._last_frame_t is None else dt
         self._last_frame_t = imu.t
         sup = self.supervisor
         mode = sup.update(self._status(imu.t))

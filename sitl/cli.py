@@ -16,6 +16,7 @@ import numpy as np
 
 from mavhil.config import load_toml
 from mavhil.errors import ConfigError
+from mavhil.link.wait import DEFAULT_SPIN_S
 
 IMPAIRMENTS = {  # name → (radio key, unit help, scale to the ChannelConfig unit)
     "latency-ms": ("latency_s", "fixed one-way latency in ms", 1e-3),
@@ -34,6 +35,7 @@ DEFAULTS = {
     "rate": None, "physics_rate": 1000.0, "seed": 0, "truth": None, "protocol": "mavhil",
     "tlog": None, "signing_key": None, "command_timeout_s": 0.5, "duration_s": None,
     "speed": 1.0, "lockstep_timeout_s": 1.0, "sensors": "realistic", "quiet": False,
+    "spin_ms": DEFAULT_SPIN_S * 1e3,
 }
 #: what "link" and "rate" default to (None above) for each protocol
 PROTOCOL_DEFAULTS = {
@@ -93,6 +95,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lockstep-timeout-s", type=float, default=S, metavar="S",
                    help="lockstep: seconds of wall time to wait for a frame's setpoint, then "
                         "count it lost (default 1)")
+    p.add_argument("--spin-ms", type=float, default=S, metavar="MS",
+                   help="real-time clock: poll instead of sleeping within MS of an up-link "
+                        "delivery and (3 MS) after one, until the answer comes: a sleeping "
+                        "core takes ~0.4 ms to wake on a VM; 0 = always sleep (default 1)")
     p.add_argument("--sensors", choices=("realistic", "ideal"), default=S,
                    help="sensor noise model (default realistic)")
     p.add_argument("--quiet", action="store_true", default=S, help="no summary at the end")
@@ -142,6 +148,9 @@ def _check(source: str, key: str, value) -> None:
     elif base in ("latency_ms", "jitter_ms", "burst_ms"):
         if not number() or value < 0:
             raise bad("must be a number of ms ≥ 0")
+    elif key == "spin_ms":
+        if not number() or not 0 <= value <= 20:
+            raise bad("must be a number of ms in [0, 20]")
 
 
 def settings(args: argparse.Namespace) -> dict:
@@ -234,7 +243,8 @@ def build(s: dict) -> Sitl:
                               EndpointConfig(command_timeout_s=s["command_timeout_s"],
                                              frame_rate=s["rate"]))
     server = server_class(endpoint, link, truth=truth, clock=s["clock"], speed=s["speed"],
-                          lockstep_timeout_s=s["lockstep_timeout_s"], duration_s=s["duration_s"])
+                          lockstep_timeout_s=s["lockstep_timeout_s"], duration_s=s["duration_s"],
+                          spin_s=s["spin_ms"] * 1e-3)
     return Sitl(server, endpoint, links)
 
 

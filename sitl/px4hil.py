@@ -299,9 +299,10 @@ class Px4HilServer(SitlServer):
 
     # ------------------------------------------------------------ reading
 
-    def _read(self, wait: float, now=None, answer_usec: int | None = None) -> bool:
+    def _read(self, wait: float, now=None, answer_usec: int | None = None,
+              spin=(None, None)) -> bool:
         """Read what PX4 sent into the down channel; True if it holds a HIL_ACTUATOR_CONTROLS."""
-        answered = super()._read(wait, now, answer_usec)
+        answered = super()._read(wait, now, answer_usec, spin)
         if answered:
             self.px4.answers += 1
             self.live = True

@@ -15,12 +15,12 @@ All loops are bounded by ``duration_s`` of plant time (or run until ``stop()``).
 from __future__ import annotations
 
 import math
-import select
 import time
 from dataclasses import dataclass, field
 
 from mavhil import wire
 from mavhil.link import Codec, Link
+from mavhil.link.wait import wait_readable
 from sitl.endpoint import PlantEndpoint
 
 __all__ = ["ServerStats", "SitlServer"]
@@ -28,6 +28,9 @@ __all__ = ["ServerStats", "SitlServer"]
 #: real time: between frames the physics catches up with the wall clock at least every this
 #: many steps (2 ms at 1 kHz)
 CATCH_UP_STEPS = 2
+#: real time: how long (in ``spin_s``) the plant polls for the companion's answer after an
+#: up-link delivery; the answer takes 0.5–1.5 ms here, and the polling ends when it comes
+ANSWER_SPINS = 3
 
 
 @dataclass
@@ -48,7 +51,8 @@ class ServerStats:
 class SitlServer:
     def __init__(self, endpoint: PlantEndpoint, link: Link, *, truth: Link | None = None,
                  clock: str = "realtime", speed: float = 1.0, lockstep_timeout_s: float = 1.0,
-                 duration_s: float | None = None, record_arrivals: bool = False):
+                 duration_s: float | None = None, record_arrivals: bool = False,
+                 spin_s: float = 0.0):
         if clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
         if not speed > 0:
@@ -58,6 +62,8 @@ class SitlServer:
         self.lockstep_timeout_s = lockstep_timeout_s
         self.duration_s = duration_s
         self.record_arrivals = record_arrivals
+        self.spin_s = spin_s
+        self._answer_until: float | None = None  # real time: poll for an answer until then
         self.stats = ServerStats()
         # looks ahead at what the companion sent, to know when a lockstep frame is answered;
         # with signing it checks signatures too, so only an authentic setpoint releases a frame.
@@ -130,18 +136,39 @@ class SitlServer:
                 plant_now = (time.monotonic() - t0_wall) * self.speed
                 for data in up.receive(plant_now):
                     self.link.send_bytes(data)
+                    self._answer_until = time.monotonic() + ANSWER_SPINS * self.spin_s
                 if plant_now >= t_frame:
                     break
-                self._catch_up(min(plant_now, t_frame))
+                due = up.next_due()
+                if due is None or due - plant_now > self.spin_s * self.speed:
+                    # (within spin_s of a delivery the physics waits: it would hold it up)
+                    self._catch_up(min(plant_now, t_frame))
                 wake = min(t_frame, ep.t + catch_up)
-                if up.next_due() is not None:
-                    wake = min(wake, up.next_due())
-                self._read(wait=max(0.0, (wake - plant_now) / self.speed), now=self._wall_now)
+                if due is not None:
+                    wake = min(wake, due)
+                # (the wait is from the wall clock's now: the catch-up took time since plant_now)
+                self._read(wait=max(0.0, t0_wall + wake / self.speed - time.monotonic()),
+                           now=self._wall_now, spin=self._spin_window(due))
             self.stats.lateness.append((plant_now - t_frame) / self.speed)
             for d in ep.advance_to(t_frame):
                 self.link.send_bytes(d.data)
             self._frame()
             k += 1
+
+    def _spin_window(self, due: float | None) -> tuple[float | None, float | None]:
+        """Real time: the wall times to poll between in the next wait: while an answer is
+        awaited, from now to the end of its window; else ``spin_s`` either side of the up
+        link's next delivery (plant time ``due``: a wait that ends at it then ends polling,
+        not in a sleep that overshoots by a wake-up); (None, None): sleep."""
+        if not self.spin_s > 0.0:
+            return None, None
+        now = time.monotonic()
+        if self._answer_until is not None and now < self._answer_until:
+            return now, self._answer_until
+        if due is None:
+            return None, None
+        due_wall = self._t0_wall + due / self.speed
+        return due_wall - self.spin_s, due_wall + self.spin_s
 
     def _catch_up(self, t: float) -> None:
         """Run the physics up to the last whole step before plant time ``t`` (never ahead of
@@ -168,18 +195,21 @@ class SitlServer:
         """Real time: the plant time of the wall clock's now."""
         return (time.monotonic() - self._t0_wall) * self.speed
 
-    def _read(self, wait: float, now=None, answer_usec: int | None = None) -> bool:
+    def _read(self, wait: float, now=None, answer_usec: int | None = None,
+              spin=(None, None)) -> bool:
         """Read what the companion sent; True if it holds the setpoint answering answer_usec.
 
         Bytes enter the down channel at ``now``: a plant time, or a callable giving it (real
         time: read after the wait, so an answer is stamped when it arrived, not when the wait
-        began); None: the plant's time (lockstep)."""
+        began); None: the plant's time (lockstep). ``spin``: the wall times to poll between
+        in the wait (wait_readable)."""
         transport = self.link.transport
         chunks = transport.read()
         if not chunks and wait > 0.0:
-            ready, _, _ = select.select([transport.fileno()], [], [], wait)
-            if ready:
+            if wait_readable([transport.fileno()], wait, *spin):
                 chunks = transport.read()
+        if chunks:
+            self._answer_until = None
         answered = False
         t = self.endpoint.t if now is None else now() if callable(now) else now
         for data in chunks:

@@ -172,13 +172,10 @@ def _serve_steps(node, clock: list, control: int, out: int) -> bool:
 def _serve_freely(node, clock: list, control: int, out: int, max_s: float = 600.0) -> bool:
     """Serve both links as they have data until told to stop (True), the parent has gone
     (False), or ``max_s`` of wall time."""
-    fds = [node.vehicle.fileno(), node.gcs.fileno(), control]
     end = time.monotonic() + max_s
     while time.monotonic() < end:
-        ready, _, _ = select.select(fds, [], [], 1.0)
-        if control in ready:  # the stop record, or the end of the pipe
+        if node.poll(1.0, also=(control,)):  # the stop record, or the end of the pipe
             return _read_exact(control, STEP.size, WAIT_S) is not None
-        node.service()
     return True
 
 

@@ -51,6 +51,7 @@ from mavhil.flights.pipeline import CompanionChild, Gate, pipelined_server_class
 from mavhil.flights.scenario import Scenario, VehicleSpec
 from mavhil.link import Codec, Link, LinkStats, Timesync, TlogWriter, open_link, parse_address
 from mavhil.link.transport import Transport
+from mavhil.link.wait import DEFAULT_SPIN_S
 
 __all__ = ["FlightLog", "FlightResult", "FlightError", "ScriptedGcs", "PlantRig", "build_plant",
            "run_scenario"]
@@ -406,7 +407,7 @@ class _Progress:
 
 def run_scenario(scenario: Scenario, *, in_process: bool = False, tlog_dir: str | None = None,
                  progress: bool = False, gcs_period_frames: int = 2,
-                 clock: str = "lockstep") -> FlightResult:
+                 clock: str = "lockstep", spin_s: float = DEFAULT_SPIN_S) -> FlightResult:
     """Fly the scenario once; every socket and process it opens is closed (ended) before it
     returns, also when it fails.
 
@@ -416,14 +417,16 @@ def run_scenario(scenario: Scenario, *, in_process: bool = False, tlog_dir: str 
     in-process, on two cores.
     ``clock="realtime"`` (UDP only; for measuring the stack's own latency in real time, e.g.
     bench/closed_loop.py) paces the plant by the wall clock instead, and the child serves its
-    sockets as ``mavhil companion`` does, on its own monotonic clock: not deterministic."""
+    sockets as ``mavhil companion`` does, on its own monotonic clock: not deterministic;
+    ``spin_s`` is then both sides' polling window (``mavhil sitl/companion --spin-ms``)."""
     if clock not in ("lockstep", "realtime"):
         raise ValueError(f"clock must be lockstep or realtime, got {clock!r}")
     if clock == "realtime" and in_process:
         raise ValueError("an in-process flight runs in lockstep only")
     closers: list = []
     try:
-        return _run(scenario, in_process, tlog_dir, progress, gcs_period_frames, closers, clock)
+        return _run(scenario, in_process, tlog_dir, progress, gcs_period_frames, closers, clock,
+                    spin_s)
     finally:
         for c in reversed(closers):
             try:
@@ -480,11 +483,12 @@ def _make_node(spec: dict, vehicle, gcs, wall, nominal=None):
     supervisor = Supervisor()
     if spec["mode"] is not None:
         supervisor.mode = Mode[spec["mode"]]
-    return CompanionNode(vehicle, gcs, stack, supervisor, output=spec["output"], wall=wall)
+    return CompanionNode(vehicle, gcs, stack, supervisor, output=spec["output"], wall=wall,
+                         spin_s=spec.get("spin_s", 0.0))
 
 
 def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
-         closers: list, clock_kind: str = "lockstep") -> FlightResult:
+         closers: list, clock_kind: str = "lockstep", spin_s: float = 0.0) -> FlightResult:
     def tlog(role: str) -> str | None:
         if not tlog_dir:
             return None
@@ -499,6 +503,8 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
     spec = _companion_spec(sc, config.mag.earth_field())
     spec["tlogs"] = {role: path for role in ("vehicle", "gcs")
                      if (path := tlog(f"companion-{role}")) is not None}
+    spin_s = spin_s if clock_kind == "realtime" else 0.0  # lockstep waits on its own terms
+    spec["spin_s"] = spin_s
     child = None
     if in_process:
         plant_link = _memory_link("plant", 1, 1, tlog("plant"))
@@ -556,7 +562,8 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
 
     gcs = ScriptedGcs(sc, gcs_link, sync, log, period)
     server = server_class(ep, plant_link, clock=clock_kind, lockstep_timeout_s=0.0,
-                          duration_s=sc.duration_s, record_arrivals=clock_kind == "realtime")
+                          duration_s=sc.duration_s, record_arrivals=clock_kind == "realtime",
+                          spin_s=spin_s)
     if child is not None and clock_kind == "lockstep":
         server.child = child
         server.companion_clock = lambda: clock[0]

@@ -46,6 +46,21 @@ def test_each_frame_is_answered_with_its_time_usec(rig):
     assert all(not m.mode & ARMED and not any(m.controls[:4]) for m in hil)
 
 
+def test_the_node_polls_either_side_of_when_the_next_frame_is_due(rig):
+    """Real time, ``--spin-ms``: a frame arrives one frame interval after the last one; the
+    node polls rather than sleeps within spin_s of that (mavhil/link/wait.py)."""
+    node = rig.node
+    node.spin_s = 1e-3
+    assert node.spin_window() == (None, None)  # no interval seen yet
+    rig.frames(3)
+    arrived = _hil(rig)[-1].time_usec * 1e-6 + 0.02  # sampled, then 20 ms of radio
+    lo, hi = node.spin_window()
+    assert lo == pytest.approx(arrived + 0.02 - 1e-3, abs=1e-9)
+    assert hi == pytest.approx(arrived + 0.02 + 1e-3, abs=1e-9)
+    node.spin_s = 0.0
+    assert node.spin_window() == (None, None)
+
+
 # ---------------------------------------------------------------- arming
 
 

@@ -79,6 +79,7 @@ def _sitl(*args, timeout=60):
     ("down_latency_ms = 'fast'\n", "down_latency_ms"),
     ("clock = 'sometimes'\n", "clock"),
     ("seed = 1.5\n", "seed"),
+    ("spin_ms = -1\n", "spin_ms"),
 ])
 def test_bad_config_names_the_file_and_the_field(tmp_path, text, field):
     path = tmp_path / "plant.toml"

@@ -192,3 +192,32 @@ def test_realtime_physics_catches_up_with_the_wall_clock_but_never_passes_it():
         server._catch_up(wall)
         assert ep.t == pytest.approx(expected, abs=1e-12)
     assert sent == []  # nothing was due on the up link
+
+
+def test_realtime_waits_poll_around_a_delivery_and_for_its_answer():
+    """``--spin-ms``: the plant polls spin_s either side of the up link's next delivery, and
+    after one went out until the companion's answer is read (at most ANSWER_SPINS × spin_s)."""
+    from types import SimpleNamespace
+
+    from sitl.server import ANSWER_SPINS, SitlServer
+    ep = pure_endpoint(altitude=10.0)
+    chunks: list = []
+    transport = SimpleNamespace(kind="udpout", read=lambda: [chunks.pop()] if chunks else [],
+                                fileno=lambda: -1)
+    link = SimpleNamespace(codec=SimpleNamespace(signing=None), transport=transport,
+                           send_bytes=lambda data: None)
+    server = SitlServer(ep, link, clock="realtime", spin_s=1e-3)
+    server._t0_wall = 50.0
+    assert server._spin_window(None) == (None, None)
+    lo, hi = server._spin_window(0.5)
+    assert (lo, hi) == (pytest.approx(50.499), pytest.approx(50.501))
+    before = time.monotonic()
+    server._answer_until = before + ANSWER_SPINS * 1e-3  # a delivery just went out
+    lo, hi = server._spin_window(0.5)
+    assert before <= lo <= time.monotonic() and hi == server._answer_until
+    chunks.append(b"\xfd")  # something from the companion: the answer is in
+    server._read(wait=0.0, now=0.0)
+    assert server._answer_until is None
+    assert server._spin_window(0.5) == (pytest.approx(50.499), pytest.approx(50.501))
+    server.spin_s = 0.0
+    assert server._spin_window(0.5) == (None, None)

@@ -1,0 +1,52 @@
+"""Waiting for descriptors to become readable, polling instead of sleeping near an expected
+arrival.
+
+``select`` with a timeout sleeps, and a sleeping process's core goes idle. On a virtual
+machine an idle virtual CPU is halted by the hypervisor, and waking it for a datagram sent
+from the other core costs far more than the send: on this project's 2-core VM about 0.4 ms
+a wake-up, on each side of the loop (``bench/closed_loop.py``: the real-time added latency
+median fell from 1.3–1.9 ms to 0.7–1.0 ms with both sides polling; see its ``--no-spin``).
+Where the arrival time is known to within a millisecond or two — the next 50 Hz frame, the
+setpoint that answers a frame just delivered — polling (``select`` with a zero timeout, in a
+loop) through that window keeps the core running and the datagram is read within
+microseconds. Outside the window the wait sleeps as before, so the cost is the window's CPU.
+
+Times are ``time.monotonic()`` seconds.
+"""
+
+from __future__ import annotations
+
+import select
+import time
+from typing import Sequence
+
+__all__ = ["DEFAULT_SPIN_S", "wait_readable"]
+
+#: s, the polling window ``mavhil sitl`` and ``mavhil companion`` use by default (``--spin-ms``)
+DEFAULT_SPIN_S = 1e-3
+
+
+def wait_readable(fds: Sequence[int], timeout: float, spin_from: float | None = None,
+                  spin_until: float | None = None) -> list[int]:
+    """The descriptors of ``fds`` readable within ``timeout`` s (an empty list when none).
+
+    Between the monotonic times ``spin_from`` and ``spin_until`` (both given, clipped to the
+    timeout) it polls instead of sleeping; before and after that it sleeps in ``select``.
+    Returns as soon as one descriptor is readable."""
+    now = time.monotonic()
+    deadline = now + max(0.0, timeout)
+    if spin_from is None or spin_until is None or spin_until <= now or spin_from >= deadline:
+        return select.select(fds, [], [], max(0.0, timeout))[0]
+    start, stop = max(now, spin_from), min(deadline, spin_until)
+    if start > now:
+        ready = select.select(fds, [], [], start - now)[0]
+        if ready:
+            return ready
+    while True:
+        ready = select.select(fds, [], [], 0.0)[0]
+        if ready:
+            return ready
+        now = time.monotonic()
+        if now >= stop:
+            break
+    return select.select(fds, [], [], max(0.0, deadline - now))[0]

@@ -10,7 +10,9 @@ the companion's EKF and quaternion PD, the scripted ground station. Prints:
   (no sockets, one thread);
 - the stack's added latency in real time: the same flight paced by the wall clock for
   ``--realtime-s`` seconds, the companion in a process of its own (as ``mavhil companion``
-  runs; a thread would wait for the plant's GIL). Reported: the loop latency up to the moment
+  runs; a thread would wait for the plant's GIL), both sides polling within ``--spin-ms``
+  of an expected datagram as the programs do by default (mavhil/link/wait.py; ``--spin-ms 0``
+  sleeps, as before: a wake-up costs ~0.4 ms a side on this VM). Reported: the loop latency up to the moment
   the setpoint's bytes reached the plant (plant time when the server read them, minus the
   sample time it answers) minus the configured up-link 20 ms — the stack's own part: the
   plant's send, UDP both ways, the companion's work, the plant's read (median and p99;
@@ -18,12 +20,14 @@ the companion's EKF and quaternion PD, the scripted ground station. Prints:
   plant applies a setpoint, at the first 1 ms physics step after the down-link latency, so it
   adds 0–1 ms of step quantisation (``added_applied_ms_*``);
 - the companion's compute time per frame (p99, from the UDP flight), and its median in the
-  real-time flight, where it wakes from 19 ms of idle each frame (on a shared virtual machine
-  that costs several times the lockstep figure: the caches are cold).
+  real-time flight, whole and up to the setpoint (the estimator's corrections come after it:
+  companion/estimators/deferred.py). Idle most of each 20 ms frame, the companion computes
+  at a fraction of its lockstep speed there (cold caches on a shared virtual machine).
 
 ``--json``: the last line is ``{"udp_realtime_factor", "inprocess_realtime_factor",
 "added_latency_ms_p50", "added_latency_ms_p99", "added_applied_ms_p50",
-"added_applied_ms_p99", "compute_us_p99", "realtime_compute_us_p50"}``.
+"added_applied_ms_p99", "compute_us_p99", "realtime_compute_us_p50",
+"realtime_answer_us_p50"}``.
 """
 
 from __future__ import annotations
@@ -99,6 +103,7 @@ def main() -> None:
         "added_applied_ms_p99": round(pct(applied, 0.99), 3),
         "compute_us_p99": round(pct(udp.compute_us, 0.99), 1),
         "realtime_compute_us_p50": round(pct(rt.compute_us, 0.5), 1),
+        "realtime_answer_us_p50": round(pct(rt.answer_us, 0.5), 1),
     }
     print(f"closed loop, {a.duration_s:g} s flight (quad-1250, EKF, quaternion PD, 1 kHz "
           f"physics, 50 Hz radio 20 ms each way)")
@@ -106,14 +111,16 @@ def main() -> None:
           f"({udp.wall_s:.2f} s wall; target ≥ 50×)")
     print(f"  in-process lockstep: {out['inprocess_realtime_factor']:7.1f}× real time "
           f"({inproc.wall_s:.2f} s wall)")
-    print(f"  real time, {a.realtime_s:g} s (companion in its own process): added latency to "
+    print(f"  real time, {a.realtime_s:g} s (companion in its own process, polling "
+          f"{a.spin_ms:g} ms): added latency to "
           f"the plant median {out['added_latency_ms_p50']:.3f} ms, p99 "
           f"{out['added_latency_ms_p99']:.3f} ms (targets ≤ 1, ≤ 3 ms; {len(added)} setpoints)")
     print(f"    to the applying 1 ms physics step: median {out['added_applied_ms_p50']:.3f} ms, "
           f"p99 {out['added_applied_ms_p99']:.3f} ms ({len(applied)} setpoints)")
     print(f"  companion compute: median {pct(udp.compute_us, 0.5):.0f} µs, p99 "
           f"{out['compute_us_p99']:.0f} µs per frame (lockstep); in real time median "
-          f"{out['realtime_compute_us_p50']:.0f} µs (woken from idle each frame)")
+          f"{out['realtime_compute_us_p50']:.0f} µs, of which "
+          f"{out['realtime_answer_us_p50']:.0f} µs before the setpoint")
     if a.json:
         print(json.dumps(out))
 

@@ -3,12 +3,17 @@
 One call of :meth:`FlightStack.step` per radio frame (the off-board testbed's loop, sampled at
 the 50 Hz link rate):
 
-    estimate  = estimator.update(frame)                 attitude (and position) estimate
+    estimate  = estimator.prior(frame)                  attitude (and position), predicted
     estimate += altitude.update(frame, q)               altitude and climb rate
     estimate  = delay.predict(estimate, latency)        forward by the measured loop latency
     setpoint  = mode law (pilot tilt, altitude hold, position, take-off, land)
     wrench    = attitude law (pid | quaternion | nonlinear | backstepping | lqr)
     commands  = mixer(wrench, V_batt, â_i)              allocation + f_mot⁻¹ + motor gains
+    … the setpoint goes out …
+    finish():   estimator.update(frame)                 the frame's corrections
+
+The EKFs' measurement updates wait until the setpoint has gone (estimators/deferred.py: the
+law flies on the prior, the frame's IMU prediction; the filter runs as it would have).
 
 The mode law per flight mode (companion/modes.py): ATTITUDE flies the pilot's tilt and thrust;
 ALT_HOLD the pilot's tilt with the altitude held (pilot z → climb rate, live once the stick has
@@ -31,6 +36,7 @@ from companion.control import (AltitudeController, AltitudeGains, AltitudeSetpoi
                                TiltPdController, TiltPdGains, Wrench, stick_to_tilt)
 from companion.estimate import Estimate
 from companion.estimators.altitude import AltitudeEstimator
+from companion.estimators.deferred import DeferredCorrection
 from companion.estimators.delay import DelayCompensator
 from companion.modes import Mode
 from mavhil.airframe import G, Airframe
@@ -215,6 +221,7 @@ class FlightStack:
     def __post_init__(self) -> None:
         af, c = self.airframe, self.config
         self.estimator = make_estimator(c.estimator, self.mag_w)
+        self._estimation = DeferredCorrection(self.estimator)
         self.altitude = AltitudeEstimator()
         # 5 ms substeps: 8 per 40 ms of latency instead of 20 at 2 ms (≈ 20 µs less a frame);
         # the prediction moves by < 0.07° and < 0.05 rad/s even at ±4 rad/s and ±1 N·m
@@ -271,7 +278,7 @@ class FlightStack:
     # ------------------------------------------------------------ per frame
 
     def estimate(self, frame: SensorFrame, dt: float) -> Estimate:
-        est = self.estimator.update(frame, dt)
+        est = self._estimation.estimate(frame, dt)
         if est.altitude is None:
             alt = self.altitude.update(frame, dt, est.q_wb)
             est = replace(est, altitude=alt.altitude, climb_rate=alt.climb_rate)
@@ -335,6 +342,12 @@ class FlightStack:
         self.delay.record(frame.t, (out.achieved.mx, out.achieved.my, out.achieved.mz))
         self._last_commands, self._last_saturated = commands, out.saturated
         return FrameOutput(commands, wrench, target, est, out.saturated)
+
+    def finish(self) -> None:
+        """The work of the last :meth:`step` that its commands did not wait for (the
+        estimator's corrections): the node calls it once the setpoint has gone; otherwise the
+        next step does it first."""
+        self._estimation.finish()
 
     def _moment_now(self, gains):
         """The body moment (N·m) the rotors make at the sample time, from the motor model's

@@ -4,7 +4,9 @@ Vehicle link (we are component 191): each HIGHRES_IMU closes a sensor frame with
 ATTITUDE_QUATERNION, DISTANCE_SENSOR, GPS_RAW_INT, BATTERY_STATUS and RAW_RPM received since
 the last one; the stack computes, and one setpoint goes back at once carrying that frame's
 ``time_usec`` — HIL_ACTUATOR_CONTROLS (``--output motors``) or SET_ATTITUDE_TARGET
-(``--output attitude``). The compute time of each frame is measured.
+(``--output attitude``); then the stack finishes the frame (the estimator's corrections,
+companion/estimators/deferred.py). The compute time of each frame is measured, whole and up
+to its setpoint.
 
 GCS link (we speak for the vehicle, sysid 1 component 1): MANUAL_CONTROL, COMMAND_LONG
 (arm/disarm, force disarm 21196, set mode, take-off, land), SET_ATTITUDE_TARGET (scripted
@@ -50,7 +52,8 @@ class NodeStats:
     frames: int = 0
     setpoints: int = 0
     stale_frames: int = 0
-    compute_us: list[float] = field(default_factory=list)
+    compute_us: list[float] = field(default_factory=list)  # µs, a frame's work
+    answer_us: list[float] = field(default_factory=list)  # µs, of which before its setpoint
     refused_gcs: int = 0
 
     def compute_summary(self) -> tuple[float, float]:
@@ -245,6 +248,8 @@ class CompanionNode:
             sup.set_mode(Mode.ALT_HOLD, self._status(imu.t))
         if not sup.vehicle_failsafe:
             self._send_setpoint(msg.time_usec, out, mode)
+        self.stats.answer_us.append((time.perf_counter() - started) * 1e6)
+        self.stack.finish()
         self.stats.frames += 1
         self.stats.compute_us.append((time.perf_counter() - started) * 1e6)
         if self.gcs is not None:

@@ -3,7 +3,8 @@
 The tri-rotor is fully actuated (the tri-rotor study, §3): it can hold any attitude while it
 translates. Per radio frame:
 
-    estimate = estimator.update(frame)                        (position needs GPS: nav EKF)
+    estimate = estimator.prior(frame)                         (position needs GPS: nav EKF;
+               its corrections after the setpoint, companion/estimators/deferred.py)
     pose_d   = trajectory(t) or a held pose                   PoseSetpoint, NED
     wrench   = law.update(estimate, pose_d, dt)              → [X Y Z L M N]
                (default: backstepping eq. (11) attitude + eq. (12) position; or the study's
@@ -25,6 +26,7 @@ from companion.allocation import TriRotorAllocation
 from companion.control import (AttitudeSetpoint, BacksteppingController, BacksteppingGains,
                                PoseSetpoint, Wrench)
 from companion.estimate import Estimate
+from companion.estimators.deferred import DeferredCorrection
 from companion.flight import FrameOutput, make_estimator
 from companion.modes import Mode
 from mavhil.airframe import Airframe
@@ -65,6 +67,7 @@ class TriRotorStack:
         if af.tilt is None:
             raise ValueError(f"airframe {af.name}: not a tilting airframe")
         self.estimator = self._estimator(self.config.estimator)
+        self._estimation = DeferredCorrection(self.estimator)
         if self.law is None:
             self.law = BacksteppingController(BacksteppingGains(inertia=af.inertia, mass=af.mass))
         self.allocation = TriRotorAllocation(af)
@@ -83,7 +86,7 @@ class TriRotorStack:
         return NavEkf(NavEkfConfig(drag_c=0.0))
 
     def step(self, frame: SensorFrame, mode: Mode, pilot, dt: float) -> FrameOutput:
-        est = self.estimator.update(frame, dt)
+        est = self._estimation.estimate(frame, dt)
         if frame.battery is not None:
             self._v_batt = frame.battery.voltage
         if mode != self._mode:
@@ -99,6 +102,11 @@ class TriRotorStack:
         out = self.allocation.allocate(wrench)
         return FrameOutput(self._commands(out.thrusts, out.tilts), wrench,
                            AttitudeSetpoint(pose.q_d, wrench.thrust), est, out.saturated)
+
+    def finish(self) -> None:
+        """The estimator's corrections for the last step, once its setpoint has gone
+        (FlightStack.finish)."""
+        self._estimation.finish()
 
     def _pose(self, est: Estimate, mode: Mode, t: float) -> PoseSetpoint:
         if self.trajectory is not None and mode == Mode.POSITION:

@@ -140,10 +140,11 @@ class SitlServer:
                 if plant_now >= t_frame:
                     break
                 due = up.next_due()
+                wake = t_frame
                 if due is None or due - plant_now > self.spin_s * self.speed:
                     # (within spin_s of a delivery the physics waits: it would hold it up)
                     self._catch_up(min(plant_now, t_frame))
-                wake = min(t_frame, ep.t + catch_up)
+                    wake = min(wake, ep.t + catch_up)
                 if due is not None:
                     wake = min(wake, due)
                 # (the wait is from the wall clock's now: the catch-up took time since plant_now)

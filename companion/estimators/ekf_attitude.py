@@ -34,7 +34,7 @@ written out (``P ← F P Fᵀ + Q`` with F from :func:`_transition`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -46,7 +46,8 @@ from companion.estimate import Estimate, EstimatorHealth
 from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite, wrap_pi
 from companion.estimators.quest import accel_mag_quat
 from companion.estimators.velmatch import VelocityMatcher
-from mavhil.geometry import IDENTITY, quat_exp, quat_mul, quat_rotate_inv, quat_to_euler
+from mavhil.geometry import (IDENTITY, quat_canonical, quat_exp, quat_mul, quat_normalize,
+                             quat_rotate_inv, quat_to_euler)
 from mavhil.measurements import SensorFrame
 
 __all__ = ["AttitudeEkfConfig", "AttitudeEkf", "f_att", "F_att", "quat_exp_jacobian",
@@ -563,6 +564,21 @@ class AttitudeEkf:
         self._ekf.P = P
 
     # ---- the Estimator interface
+    def prior(self, frame: SensorFrame, dt: float) -> Estimate:
+        """The estimate before this frame's corrections: the state propagated through the
+        frame's gyro, ``f_att`` (what :meth:`update` predicts first), nothing changed. A
+        frame :meth:`update` would refuse (older, or a gyro it rejects) gives the estimate
+        as it stands."""
+        gyro = frame.imu.gyro_b
+        if frame.t < self._t or not (finite(gyro) and math.isfinite(dt) and dt > 0.0) or \
+                max(abs(gyro[0]), abs(gyro[1]), abs(gyro[2])) > self.config.gyro_max:
+            return self.estimate()
+        x = self._xl
+        omega = (gyro[0] - x[4], gyro[1] - x[5], gyro[2] - x[6])
+        q = quat_canonical(quat_normalize(quat_mul(
+            (x[0], x[1], x[2], x[3]), quat_exp((omega[0] * dt, omega[1] * dt, omega[2] * dt)))))
+        return replace(self.estimate(), t=frame.t, q_wb=q, omega_b=omega)
+
     def update(self, frame: SensorFrame, dt: float) -> Estimate:
         imu = frame.imu
         if frame.t < self._t:

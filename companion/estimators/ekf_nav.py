@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_left
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -41,7 +41,8 @@ from companion.estimators.quest import accel_mag_quat
 from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite
 from companion.estimators.ekf_attitude import H_dir, H_yaw, gated_fuse, h_dir, h_yaw, \
     mag_yaw, quat_exp_jacobian, _lmat, _rmat
-from mavhil.geometry import IDENTITY, quat_exp, quat_mul, quat_to_euler
+from mavhil.geometry import (IDENTITY, quat_canonical, quat_exp, quat_mul, quat_normalize,
+                             quat_to_euler)
 from mavhil.measurements import SensorFrame
 
 __all__ = ["NavEkfConfig", "NavEkf", "f_nav", "F_nav", "h_drag", "H_drag"]
@@ -189,10 +190,14 @@ class NavEkf:
         P[:, Q_] = P[:, Q_] @ J4.T
         self._ekf.P = 0.5 * (P + P.T)
 
+    @staticmethod
+    def _valid_imu(gyro, accel, dt: float) -> bool:
+        return (finite(gyro) and finite(accel) and dt > 0.0 and math.isfinite(dt)
+                and max(abs(v) for v in gyro) <= 35.0 and max(abs(v) for v in accel) <= 160.0)
+
     def predict(self, gyro, accel, dt: float) -> bool:
         c = self.config
-        if not (finite(gyro) and finite(accel) and dt > 0.0 and math.isfinite(dt)) or \
-                max(abs(v) for v in gyro) > 35.0 or max(abs(v) for v in accel) > 160.0:
+        if not self._valid_imu(gyro, accel, dt):
             self._rejected += 1
             return False
         ekf = self._ekf
@@ -236,6 +241,22 @@ class NavEkf:
         t1, p1, v1 = self._hist[i]
         a = (t - t0) / (t1 - t0)
         return p0 + a * (p1 - p0), v0 + a * (v1 - v0)
+
+    def prior(self, frame: SensorFrame, dt: float) -> Estimate:
+        """The estimate before this frame's corrections: the state through the strapdown
+        model, ``f_nav`` with the frame's IMU (what :meth:`update` predicts first), nothing
+        changed; a frame :meth:`update` would refuse gives the estimate as it stands."""
+        imu = frame.imu
+        gyro, accel = imu.gyro_b, imu.accel_b
+        if frame.t < self._t or not self._valid_imu(gyro, accel, dt):
+            return self.estimate()
+        x = f_nav(self.x, gyro, accel, dt, self.config.gravity)
+        q = quat_canonical(quat_normalize(x[Q_]))
+        p = (float(x[0]), float(x[1]), float(x[2]))
+        v = (float(x[3]), float(x[4]), float(x[5]))
+        omega = (gyro[0] - float(x[10]), gyro[1] - float(x[11]), gyro[2] - float(x[12]))
+        return replace(self.estimate(), t=frame.t, q_wb=q, omega_b=omega, p_w=p, v_w=v,
+                       altitude=-p[2], climb_rate=-v[2])
 
     def update(self, frame: SensorFrame, dt: float) -> Estimate:
         c = self.config

@@ -138,6 +138,7 @@ def _child_main(spec: dict, control, reports, driven: bool) -> None:
         serve = _serve_steps if driven else _serve_freely
         if serve(node, clock, control.fileno(), out):
             _send_json(out, {"compute_us": node.stats.compute_us,
+                             "answer_us": node.stats.answer_us,
                              "setpoints": node.stats.setpoints})
     except BaseException:
         try:

@@ -108,6 +108,7 @@ class FlightResult:
     # s, per setpoint: plant time its bytes reached the plant − the sample time it answers
     # (real time only: the stack's own part of the loop, no radio, no 1 ms physics step)
     arrival_latencies: list = field(default_factory=list)
+    answer_us: list = field(default_factory=list)  # µs, of compute_us: up to the setpoint
 
     @property
     def realtime_factor(self) -> float:
@@ -605,6 +606,7 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
     if child is not None:
         final = child.finish()
         node.stats.compute_us[:] = final["compute_us"]
+        node.stats.answer_us[:] = final["answer_us"]
         node.stats.setpoints = final["setpoints"]
     up, down = rig.radio.up.stats, rig.radio.down.stats
     samples = {}
@@ -613,7 +615,8 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
     return FlightResult(
         scenario=sc, transport="in-process" if in_process else "udp", log=log, wall_s=wall,
         frames=server.stats.frames, latencies=list(latencies),
-        compute_us=list(node.stats.compute_us), up_lost=up.lost + up.dropped_overflow,
+        compute_us=list(node.stats.compute_us), answer_us=list(node.stats.answer_us),
+        up_lost=up.lost + up.dropped_overflow,
         down_lost=down.lost + down.dropped_overflow,
         lockstep_timeouts=server.stats.lockstep_timeouts,
         commands_refused=ep.stats.commands_refused, commands_stale=ep.stats.commands_stale,

@@ -4,18 +4,22 @@ arrival.
 ``select`` with a timeout sleeps, and a sleeping process's core goes idle. On a virtual
 machine an idle virtual CPU is halted by the hypervisor, and waking it for a datagram sent
 from the other core costs far more than the send: on this project's 2-core VM about 0.4 ms
-a wake-up, on each side of the loop (``bench/closed_loop.py``: the real-time added latency
-median fell from 1.3–1.9 ms to 0.7–1.0 ms with both sides polling; see its ``--no-spin``).
+a wake-up, on each side of the loop (``bench/closed_loop.py``, traced: the companion read
+a frame 0.5 ms after the plant sent it, 0.04 ms with both sides polling; ``--spin-ms 0``
+there sleeps as before).
 Where the arrival time is known to within a millisecond or two — the next 50 Hz frame, the
 setpoint that answers a frame just delivered — polling (``select`` with a zero timeout, in a
-loop) through that window keeps the core running and the datagram is read within
-microseconds. Outside the window the wait sleeps as before, so the cost is the window's CPU.
+loop, yielding the core to any other runnable task between polls: two pollers put on one
+core would otherwise hold each other up by a time slice) through that window keeps the core
+running, and the datagram is read within microseconds. Outside the window the wait sleeps as
+before, so the cost is the window's CPU.
 
 Times are ``time.monotonic()`` seconds.
 """
 
 from __future__ import annotations
 
+import os
 import select
 import time
 from typing import Sequence
@@ -46,6 +50,7 @@ def wait_readable(fds: Sequence[int], timeout: float, spin_from: float | None = 
         ready = select.select(fds, [], [], 0.0)[0]
         if ready:
             return ready
+        os.sched_yield()
         now = time.monotonic()
         if now >= stop:
             break

@@ -105,15 +105,17 @@ class NodeRig:
     def __init__(self, controller: str = "quaternion", *, output: str = "motors",
                  params_path: str | None = None, modes: ModeConfig | None = None,
                  initial: InitialState | None = None, seed: int = 3,
-                 latency_s: float = 0.02):
+                 latency_s: float = 0.02, estimator: str = "complementary"):
         self._closers = []
         try:
-            self._open(controller, output, params_path, modes, initial, seed, latency_s)
+            self._open(controller, output, params_path, modes, initial, seed, latency_s,
+                       estimator)
         except BaseException:
             self.close()
             raise
 
-    def _open(self, controller, output, params_path, modes, initial, seed, latency_s):
+    def _open(self, controller, output, params_path, modes, initial, seed, latency_s,
+              estimator):
         af, cfg, self.plant = make_plant(seed, initial)
         rng = np.random.default_rng(seed + 100)
         radio = Radio(ChannelConfig(latency_s=latency_s), ChannelConfig(latency_s=latency_s), rng)
@@ -131,7 +133,8 @@ class NodeRig:
             dialect="common"))
         self._peek = Codec(0, 0)
         self.wall = 0.0
-        stack = FlightStack(af, FlightConfig(controller=controller), mag_w=cfg.mag.earth_field())
+        stack = FlightStack(af, FlightConfig(controller=controller, estimator=estimator),
+                            mag_w=cfg.mag.earth_field())
         self.node = CompanionNode(self.vehicle, self.node_gcs, stack,
                                   Supervisor(modes or ModeConfig()), output=output,
                                   params_path=params_path, wall=lambda: self.wall)

@@ -61,6 +61,18 @@ def test_the_node_polls_either_side_of_when_the_next_frame_is_due(rig):
     assert node.spin_window() == (None, None)
 
 
+def test_the_setpoint_goes_before_the_estimators_corrections_and_they_are_made():
+    """The EKF's measurement update waits until the frame's setpoint has gone (the law flew
+    on its prior), and is done before the frame ends."""
+    with NodeRig(estimator="ekf") as rig:
+        rig.frames(10)
+        stats = rig.node.stats
+        assert len(stats.answer_us) == len(stats.compute_us) == 10
+        assert all(a < c for a, c in zip(stats.answer_us, stats.compute_us))
+        last = _hil(rig)[-1].time_usec * 1e-6
+        assert rig.node.stack.estimator.estimate().t == pytest.approx(last)  # updated
+
+
 # ---------------------------------------------------------------- arming
 
 

@@ -9,16 +9,14 @@ simulator_mavlink connects to the simulator's port 4560. The plant is built exac
 
 from __future__ import annotations
 
-import argparse
-import contextlib
 import select
 import socket
-import threading
 
 import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink is imported)
 from pymavlink.dialects.v20 import common as mavlink2
 
 from mavhil.airframe import load_airframe
+from sitl_thread import sitl_running
 
 M = mavlink2
 PX4 = (1, 1)  # PX4's sysid/compid
@@ -114,6 +112,19 @@ def serve(peer: Px4Peer, answer, *, max_sensors: int, timeout: float = 2.0,
     return got
 
 
+def serve_disarmed(run) -> list:
+    """Connect a PX4 peer to a running sitl, answer every HIL_SENSOR with zero, disarmed
+    actuators until the server ends, close the peer; returns every message received."""
+    peer = Px4Peer(port_of(run.sitl))
+    try:
+        got = serve(peer, lambda m: peer.actuators([0.0] * 4, armed=False),
+                    max_sensors=10_000, alive=lambda: run.alive)
+        run.wait(10.0)
+        return got
+    finally:
+        peer.close()
+
+
 def until_quiet(peer: Px4Peer, quiet_s: float = 0.5, max_polls: int = 10_000) -> list:
     """Everything that arrives until nothing has come for ``quiet_s`` seconds."""
     got = []
@@ -125,62 +136,14 @@ def until_quiet(peer: Px4Peer, quiet_s: float = 0.5, max_polls: int = 10_000) ->
     return got
 
 
-def build_sitl(argv: list[str]):
-    from sitl import cli
-    parser = argparse.ArgumentParser()
-    cli.add_arguments(parser)
-    return cli.build(cli.settings(parser.parse_args(argv)))
-
-
 def port_of(sitl) -> int:
     return sitl.links[0].local_address[1]
-
-
-class Running:
-    def __init__(self, sitl):
-        self.sitl = sitl
-        self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, name="px4hil-server", daemon=True)
-
-    def _run(self) -> None:
-        try:
-            self.sitl.server.run()
-        except BaseException as exc:  # noqa: BLE001  (re-raised in the test's thread)
-            self.error = exc
-
-    @property
-    def alive(self) -> bool:
-        return self.thread.is_alive()
-
-    def wait(self, timeout: float) -> None:
-        self.thread.join(timeout)
-
-    def finish(self) -> None:
-        self.sitl.server.stop()
-        self.thread.join(10.0)
-        self.sitl.close()
-        assert not self.thread.is_alive(), "the sitl server thread did not stop"
-        if self.error is not None:
-            raise self.error
 
 
 PX4_ARGS = ["--protocol", "px4-hil", "--link", "tcpin:127.0.0.1:0", "--sensors", "ideal",
             "--quiet"]
 
 
-@contextlib.contextmanager
 def px4_sitl(extra: list[str], setup=None):
     """``mavhil sitl --protocol px4-hil`` on an ephemeral TCP port, in a thread; always ended."""
-    sitl = build_sitl(PX4_ARGS + extra)
-    try:
-        if setup is not None:
-            setup(sitl)
-    except BaseException:
-        sitl.close()
-        raise
-    run = Running(sitl)
-    run.thread.start()
-    try:
-        yield run
-    finally:
-        run.finish()
+    return sitl_running(PX4_ARGS + extra, setup)

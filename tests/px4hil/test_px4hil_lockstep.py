@@ -9,7 +9,8 @@ import math
 import pytest
 from pymavlink import mavextra
 
-from px4hil_peer import (Px4Peer, hover_u, of_type, port_of, px4_sitl, serve, until_quiet)
+from px4hil_peer import (Px4Peer, hover_u, of_type, port_of, px4_sitl, serve, serve_disarmed,
+                         until_quiet)
 from mavhil import wire
 from sitl.state import ActuatorCommand
 
@@ -39,13 +40,7 @@ def test_cli_defaults_follow_the_protocol():
 
 def test_lockstep_sensor_stream_units_bits_and_time():
     with px4_sitl(["--clock", "lockstep", "--duration-s", "2"]) as run:
-        peer = Px4Peer(port_of(run.sitl))
-        try:
-            got = serve(peer, lambda m: peer.actuators([0.0] * 4, armed=False),
-                        max_sensors=10_000, alive=lambda: run.alive)
-            run.wait(10.0)
-        finally:
-            peer.close()
+        got = serve_disarmed(run)
     sensors = of_type(got, "HIL_SENSOR")
     times = [m.time_usec for m in sensors]
     assert times[0] == PERIOD_US  # never 0: PX4 reads a zero timestamp as "unset"
@@ -182,13 +177,7 @@ def test_disconnect_pauses_and_cuts_the_motors_and_a_new_px4_carries_on():
 
 def test_realtime_stream_applies_answers_as_they_arrive():
     with px4_sitl(["--clock", "realtime", "--duration-s", "0.4"]) as run:
-        peer = Px4Peer(port_of(run.sitl))
-        try:
-            got = serve(peer, lambda m: peer.actuators([0.0] * 4, armed=False),
-                        max_sensors=10_000, alive=lambda: run.alive)
-            run.wait(10.0)
-        finally:
-            peer.close()
+        got = serve_disarmed(run)
     times = [m.time_usec for m in of_type(got, "HIL_SENSOR")]
     assert times and times[0] >= PERIOD_US
     assert all(b - a == PERIOD_US for a, b in zip(times, times[1:]))  # plant time, every frame

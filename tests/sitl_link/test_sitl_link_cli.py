@@ -10,7 +10,8 @@ import sys
 import pytest
 
 from pymavlink import mavutil
-from sitl_link_peer import Hover, UdpPeer, serve_frames, sitl_running
+from sitl_link_peer import Hover, UdpPeer, serve_frames
+from sitl_thread import build_sitl, sitl_running
 
 
 def _read_tlog(path) -> list:
@@ -91,7 +92,6 @@ def test_bad_config_names_the_file_and_the_field(tmp_path, text, field):
 
 
 def test_config_file_is_used_and_flags_win(tmp_path):
-    from sitl_link_peer import build_sitl
     path = tmp_path / "plant.toml"
     path.write_text("latency_ms = 20\nup_loss = 0.1\nbaud = 57600\nclock = 'lockstep'\n")
     sitl = build_sitl(["--config", str(path), "--link", "udpin:127.0.0.1:0",

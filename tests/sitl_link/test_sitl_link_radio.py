@@ -8,7 +8,8 @@ import math
 
 import pytest
 
-from sitl_link_peer import Hover, PtyPeer, UdpPeer, of_type, serve_frames, sitl_running
+from sitl_link_peer import Hover, PtyPeer, UdpPeer, of_type, serve_frames
+from sitl_thread import sitl_running
 
 FRAME_US = 20000
 

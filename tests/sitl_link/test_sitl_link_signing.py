@@ -12,7 +12,8 @@ import pytest
 
 from mavhil.link import Signing
 from sitl_link_peer import (PeerCodec, UdpPeer, actuators, hover_u, lockstep_frame,
-                            of_type, pure_endpoint, serve_frames, sitl_running)
+                            of_type, pure_endpoint, serve_frames)
+from sitl_thread import sitl_running
 
 KEY = hashlib.sha256(b"mavhil plant endpoint test").digest()
 WRONG = hashlib.sha256(b"not the key").digest()

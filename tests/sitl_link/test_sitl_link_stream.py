@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from sitl_link_peer import (Hover, TruthSocket, UdpPeer, of_type, pure_endpoint, serve_frames,
-                            sitl_running)
+from sitl_link_peer import Hover, TruthSocket, UdpPeer, of_type, pure_endpoint, serve_frames
+from sitl_thread import sitl_running
 
 def _airborne(sitl, altitude: float = 10.0) -> None:
     sitl.endpoint.plant.set_state(p_w=(0.0, 0.0, -altitude))

@@ -30,12 +30,28 @@ from companion.estimators.base import GRAVITY, finite
 from mavhil.geometry import IDENTITY
 from mavhil.measurements import SensorFrame
 
-__all__ = ["AltitudeConfig", "AltitudeEstimator", "pressure_altitude"]
+__all__ = ["AltitudeConfig", "AltitudeEstimator", "BaroAltitude", "pressure_altitude"]
 
 
 def pressure_altitude(p: float, p_ref: float, t0: float = 288.15) -> float:
     """Height (m) above the level where the pressure is ``p_ref`` (Pa), standard atmosphere."""
     return (t0 / 0.0065) * (1.0 - (p / p_ref) ** (1.0 / 5.2561))
+
+
+class BaroAltitude:
+    """The barometer's height above its first plausible reading (``pressure_altitude``); a
+    reading that is not finite or outside 30–120 kPa (no atmosphere the vehicle flies in
+    gives it: a broken sensor or a corrupted sample) is refused, ``None``."""
+
+    def __init__(self) -> None:
+        self.reference: float | None = None  # Pa, the first plausible pressure
+
+    def height(self, pressure: float) -> float | None:
+        if not (math.isfinite(pressure) and 30000.0 < pressure < 120000.0):
+            return None
+        if self.reference is None:
+            self.reference = pressure
+        return pressure_altitude(pressure, self.reference)
 
 
 @dataclass(frozen=True)
@@ -66,7 +82,7 @@ class AltitudeEstimator:
     def reset(self) -> None:
         self._x = [self.config.h0, 0.0, 0.0, 0.0]
         self._P = [[1.0, 0, 0, 0], [0, 0.25, 0, 0], [0, 0, 0.04, 0], [0, 0, 0, 1.0]]
-        self._p_ref = None
+        self._baro = BaroAltitude()
         self._rejected = 0
         self._ratio = 0.0
         self._t = 0.0
@@ -111,10 +127,9 @@ class AltitudeEstimator:
             self._rejected += 1
         b = frame.baro
         if b is not None:
-            if math.isfinite(b.pressure) and 30000.0 < b.pressure < 120000.0:
-                if self._p_ref is None:
-                    self._p_ref = b.pressure
-                hb = pressure_altitude(b.pressure, self._p_ref) + c.h0
+            hb = self._baro.height(b.pressure)
+            if hb is not None:
+                hb += c.h0
                 ok = self._scalar(hb, (1.0, 0.0, 0.0, 1.0), c.baro_noise)
                 if ok and not used_range:
                     self._source = "baro"

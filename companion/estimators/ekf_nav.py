@@ -36,7 +36,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
 from companion.estimate import Estimate, EstimatorHealth
-from companion.estimators.altitude import pressure_altitude
+from companion.estimators.altitude import BaroAltitude
 from companion.estimators.quest import accel_mag_quat
 from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite
 from companion.estimators.ekf_attitude import H_dir, H_yaw, gated_fuse, h_dir, h_yaw, \
@@ -160,7 +160,7 @@ class NavEkf:
         self._omega = (0.0, 0.0, 0.0)
         self._rejected = 0
         self._ratio = 0.0
-        self._p_ref = None
+        self._baro = BaroAltitude()
         self._hist: deque = deque(maxlen=max(8, int(c.history_s * 60)))  # (t, p, v)
         self._hist_t: deque = deque(maxlen=self._hist.maxlen)
         self._last_gps_t = -math.inf
@@ -289,13 +289,12 @@ class NavEkf:
         # barometer
         b = frame.baro
         if b is not None:
-            if math.isfinite(b.pressure) and 30000.0 < b.pressure < 120000.0:
-                if self._p_ref is None:
-                    self._p_ref = b.pressure
+            hb = self._baro.height(b.pressure)
+            if hb is not None:
                 H = np.zeros((1, N))
                 H[0, 2] = -1.0
                 H[0, BB] = 1.0
-                hb = pressure_altitude(b.pressure, self._p_ref) - c.p0[2]
+                hb -= c.p0[2]
                 blocks.append((np.array([hb]), H,
                                np.array([-x[2] + x[BB]]), np.array([[c.baro_noise ** 2]]),
                                self._gates[1], False))

@@ -40,8 +40,7 @@ import argparse
 import json
 import math
 import sys
-import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -53,11 +52,11 @@ import mavhil  # noqa: E402,F401  (MAVLINK20=1 before pymavlink)
 from companion.flight import CONTROLLERS, FlightConfig, FlightStack, PilotCommand  # noqa: E402
 from companion.modes import Mode  # noqa: E402
 from mavhil.airframe import load_airframe  # noqa: E402
+from mavhil.flights.direct import LoopLog, fly_direct  # noqa: E402
 from mavhil.geometry import quat_to_euler  # noqa: E402
 from sitl.plant import InitialState, Plant  # noqa: E402
 from sitl.sensors.config import SensorConfig  # noqa: E402
 from sitl.sensors.suite import SensorSuite  # noqa: E402
-from sitl.state import ActuatorCommand  # noqa: E402
 
 FRAME_DT = 0.02
 DELAY_FRAMES = 2
@@ -79,19 +78,11 @@ PI4_START = InitialState(p_w=(0.0, 0.0, -10.0), q_wb=axis_angle((1.0, 1.0, 0.0),
 HOVER_START = InitialState(p_w=(0.0, 0.0, -10.0))
 
 
-@dataclass
-class Log:
-    t: list = field(default_factory=list)
-    truth: list = field(default_factory=list)
-    out: list = field(default_factory=list)
-    compute_s: list = field(default_factory=list)
-
-
 def fly(controller: str, seconds: float, *, modes=Mode.ALT_HOLD, pilot=PilotCommand(z=0.5),
         initial: InitialState | None = HOVER_START, estimator: str = "complementary",
         seed: int = 1, delay_frames: int = DELAY_FRAMES, delay_compensation: bool = True,
         motor_gains=None, config: FlightConfig | None = None, law=None, alt_gains=None,
-        on_frame=None) -> tuple[FlightStack, Plant, Log]:
+        on_frame=None) -> tuple[FlightStack, Plant, LoopLog]:
     """One closed-loop flight; ``modes``/``pilot`` a value or a function of the frame index k;
     ``law`` replaces the stack's attitude law (for tuning); ``on_frame(k, stack, plant)``
     runs before each frame."""
@@ -109,24 +100,8 @@ def fly(controller: str, seconds: float, *, modes=Mode.ALT_HOLD, pilot=PilotComm
         from companion.control import AltitudeController
         stack.alt_ctl = AltitudeController(alt_gains)
     stack.latency = delay_frames * FRAME_DT
-    pending: list = []
-    log = Log()
-    clock = time.process_time
-    for k in range(int(round(seconds / FRAME_DT))):
-        if on_frame is not None:
-            on_frame(k, stack, plant)
-        frame = plant.frame(FRAME_DT)
-        mode = modes(k) if callable(modes) else modes
-        cmd = pilot(k) if callable(pilot) else pilot
-        t0 = clock()
-        out = stack.step(frame, mode, cmd, FRAME_DT)
-        log.compute_s.append(clock() - t0)
-        pending.append(ActuatorCommand(out.commands, (), mode != Mode.DISARMED))
-        if len(pending) > delay_frames:
-            plant.set_command(pending.pop(0))
-        log.t.append(plant.t)
-        log.truth.append(plant.truth())
-        log.out.append(out)
+    log = fly_direct(plant, stack, int(round(seconds / FRAME_DT)), modes=modes, pilot=pilot,
+                     delay_frames=delay_frames, frame_dt=FRAME_DT, on_frame=on_frame)
     return stack, plant, log
 
 
@@ -142,7 +117,7 @@ def settle_time(t, x, target: float, band: float) -> float:
     return math.inf if i >= len(x) else t[i]
 
 
-def pi4_recovery(controller: str, seed: int = 1, **kw) -> tuple[float, Log]:
+def pi4_recovery(controller: str, seed: int = 1, **kw) -> tuple[float, LoopLog]:
     _, _, log = fly(controller, 3.0, initial=PI4_START, estimator="ahrs", seed=seed, **kw)
     tilts = [tilt_deg(tr.q_wb) for tr in log.truth]
     return settle_time(log.t, tilts, 0.0, 2.0), log
@@ -153,7 +128,7 @@ ALT_START = InitialState(p_w=(0.0, 0.0, -1.5))
 
 def altitude_step(controller: str, seed: int = 1, step: float = 1.0, hold_s: float = 3.0,
                   after_s: float = 5.0, initial: InitialState = ALT_START,
-                  **kw) -> tuple[float, float, Log]:
+                  **kw) -> tuple[float, float, LoopLog]:
     """ALT_HOLD ``hold_s``, then TAKEOFF to the held estimate + ``step``. Returns (2 % settling
     time after the step, overshoot %, log); truth heights relative to the truth at the step."""
     k_step = int(round(hold_s / FRAME_DT))
@@ -181,7 +156,7 @@ def altitude_step(controller: str, seed: int = 1, step: float = 1.0, hold_s: flo
 
 
 def hover_rms(controller: str, seed: int = 1, seconds: float = 8.0, skip_s: float = 2.0,
-              **kw) -> tuple[float, Log]:
+              **kw) -> tuple[float, LoopLog]:
     _, _, log = fly(controller, seconds, seed=seed, **kw)
     k0 = int(round(skip_s / FRAME_DT))
     tilts = [tilt_deg(tr.q_wb) for tr in log.truth[k0:]]
@@ -189,7 +164,7 @@ def hover_rms(controller: str, seed: int = 1, seconds: float = 8.0, skip_s: floa
 
 
 def roll_step(controller: str, seed: int = 1, deg: float = 20.0, hold_s: float = 2.0,
-              after_s: float = 2.0, **kw) -> tuple[dict, Log]:
+              after_s: float = 2.0, **kw) -> tuple[dict, LoopLog]:
     """ALT_HOLD at 10 m; at ``hold_s`` the pilot's right stick to ask for ``deg`` of roll
     (pilot tilt: θ = arcsin(K_s α), α = stick · α_max, toward east = roll right). Metrics on
     the true roll angle: rise 10–90 %, overshoot (% of the step), settling into ±2°."""

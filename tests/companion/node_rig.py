@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import select
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
@@ -28,13 +28,13 @@ from companion.flight import FlightConfig, FlightStack, PilotCommand
 from companion.modes import Mode, ModeConfig, Supervisor
 from companion.node import CompanionNode
 from mavhil.airframe import load_airframe
+from mavhil.flights.direct import LoopLog, fly_direct
 from mavhil.link import Codec, open_link
 from sitl.endpoint import PlantEndpoint
 from sitl.plant import InitialState, Plant
 from sitl.radio import ChannelConfig, Radio
 from sitl.sensors.config import SensorConfig
 from sitl.sensors.suite import SensorSuite
-from sitl.state import ActuatorCommand
 
 AIRFRAME = "quad-1250"
 FRAME_DT = 0.02
@@ -49,13 +49,6 @@ def tilt_deg(q) -> float:
 # ---------------------------------------------------------------- in-process closed loop
 
 
-@dataclass
-class Flight:
-    t: list = field(default_factory=list)
-    truth: list = field(default_factory=list)
-    out: list = field(default_factory=list)
-
-
 def make_plant(seed: int = 1, initial: InitialState | None = None, motor_gains=None):
     af = load_airframe(AIRFRAME)
     cfg = SensorConfig()
@@ -67,7 +60,7 @@ def fly_stack(controller: str, modes, seconds: float, *, pilot=PilotCommand(),
               initial: InitialState | None = None, seed: int = 1,
               estimator: str = "complementary", delay_frames: int = 2,
               config: FlightConfig | None = None, motor_gains=None, law=None,
-              on_frame=None) -> tuple[FlightStack, Flight]:
+              on_frame=None) -> tuple[FlightStack, LoopLog]:
     """Fly ``FlightStack`` around the plant; ``modes(k)`` (or a Mode) per frame k, ``pilot``
     a PilotCommand or ``pilot(k)``; ``config`` (its controller/estimator replaced by the
     arguments), ``motor_gains`` the plant's a_i, ``law`` replaces the stack's attitude law,
@@ -78,21 +71,8 @@ def fly_stack(controller: str, modes, seconds: float, *, pilot=PilotCommand(),
     if law is not None:
         stack.law = law
     stack.latency = delay_frames * FRAME_DT
-    pending: list[ActuatorCommand] = []
-    log = Flight()
-    for k in range(int(round(seconds / FRAME_DT))):
-        if on_frame is not None:
-            on_frame(k, stack, plant)
-        frame = plant.frame(FRAME_DT)
-        mode = modes(k) if callable(modes) else modes
-        cmd = pilot(k) if callable(pilot) else pilot
-        out = stack.step(frame, mode, cmd, FRAME_DT)
-        pending.append(ActuatorCommand(out.commands, (), mode != Mode.DISARMED))
-        if len(pending) > delay_frames:
-            plant.set_command(pending.pop(0))
-        log.t.append(plant.t)
-        log.truth.append(plant.truth())
-        log.out.append(out)
+    log = fly_direct(plant, stack, int(round(seconds / FRAME_DT)), modes=modes, pilot=pilot,
+                     delay_frames=delay_frames, frame_dt=FRAME_DT, on_frame=on_frame)
     return stack, log
 
 
@@ -294,5 +274,5 @@ class NodeRig:
         self.frames_until(lambda: self.altitude() > 0.9 * altitude, max_frames)
 
 
-__all__ = ["NodeRig", "fly_stack", "make_plant", "tilt_deg", "Flight", "Mode", "PilotCommand",
+__all__ = ["NodeRig", "fly_stack", "make_plant", "tilt_deg", "LoopLog", "Mode", "PilotCommand",
            "InitialState", "ModeConfig"]

@@ -4,9 +4,10 @@ Vehicle link (we are component 191): each HIGHRES_IMU closes a sensor frame with
 ATTITUDE_QUATERNION, DISTANCE_SENSOR, GPS_RAW_INT, BATTERY_STATUS and RAW_RPM received since
 the last one; the stack computes, and one setpoint goes back at once carrying that frame's
 ``time_usec`` — HIL_ACTUATOR_CONTROLS (``--output motors``) or SET_ATTITUDE_TARGET
-(``--output attitude``); then the stack finishes the frame (the estimator's corrections,
-companion/estimators/deferred.py). The compute time of each frame is measured, whole and up
-to its setpoint.
+(``--output attitude``), then the frame's telemetry; the stack finishes the frame (the
+estimator's corrections, companion/estimators/deferred.py) at the end of the read
+(:meth:`finish_frame`). The compute time of each frame is measured, whole (telemetry aside)
+and up to its setpoint.
 
 GCS link (we speak for the vehicle, sysid 1 component 1): MANUAL_CONTROL, COMMAND_LONG
 (arm/disarm, force disarm 21196, set mode, take-off, land), SET_ATTITUDE_TARGET (scripted
@@ -92,6 +93,7 @@ class CompanionNode:
         self._battery_v: float | None = None
         self._last_frame_t: float | None = None
         self._frame_interval: float | None = None  # s, between the last two sensor frames
+        self._unfinished_us: float | None = None  # µs of a frame whose finish_frame is due
         self._param_cursor: int | None = None
 
     def _make_params(self) -> ParamTable:
@@ -160,14 +162,29 @@ class CompanionNode:
         due = self._plant_wall + self._frame_interval
         return due - self.spin_s, due + self.spin_s
 
-    def service(self) -> None:
+    def service(self, finish: bool = True) -> None:
         """Handle what both links hold now, then the housekeeping: :meth:`poll` without the
-        wait, for a caller that does its own waiting (a scripted flight, an in-process rig)."""
+        wait, for a caller that does its own waiting (a scripted flight, an in-process rig).
+        Then :meth:`finish_frame`, unless ``finish`` is False (the caller does it later: a
+        driven child reports what it sent first)."""
         self._vehicle_messages(self.vehicle.recv())
         if self.gcs is not None:
             for msg in self.gcs.recv():
                 self._gcs_message(msg)
         self._housekeeping()
+        if finish:
+            self.finish_frame()
+
+    def finish_frame(self) -> None:
+        """The last sensor frame's work that its setpoint and telemetry did not wait for (the
+        stack's ``finish``: the estimator's corrections); its time counts in ``compute_us``."""
+        if self._unfinished_us is None:
+            return
+        started = time.perf_counter()
+        self.stack.finish()
+        self.stats.compute_us.append(self._unfinished_us
+                                     + (time.perf_counter() - started) * 1e6)
+        self._unfinished_us = None
 
     def _vehicle_messages(self, msgs: list) -> None:
         """The plant sends each frame as one datagram, HIGHRES_IMU first: the messages after an
@@ -219,6 +236,7 @@ class CompanionNode:
             self.gcs.send(self.gcs.mav.statustext_encode(msg.severity, msg.text.encode()[:50]))
 
     def _sensor_frame(self, msg) -> None:
+        self.finish_frame()  # an earlier frame of the same read
         started = time.perf_counter()
         if msg.time_usec <= self._last_usec:
             self.stats.stale_frames += 1
@@ -248,10 +266,9 @@ class CompanionNode:
             sup.set_mode(Mode.ALT_HOLD, self._status(imu.t))
         if not sup.vehicle_failsafe:
             self._send_setpoint(msg.time_usec, out, mode)
-        self.stats.answer_us.append((time.perf_counter() - started) * 1e6)
-        self.stack.finish()
+        self._unfinished_us = (time.perf_counter() - started) * 1e6
+        self.stats.answer_us.append(self._unfinished_us)
         self.stats.frames += 1
-        self.stats.compute_us.append((time.perf_counter() - started) * 1e6)
         if self.gcs is not None:
             self._telemetry(self.stats.frames, out, mode)
 
@@ -474,12 +491,13 @@ class CompanionNode:
             msgs.append(mav.local_position_ned_encode(ms, *p, *v))
             servos = [round(1000 + 1000 * u) for u in out.commands] + [0] * 8
             msgs.append(mav.servo_output_raw_encode(wire.usec(est.t), 0, *servos[:8]))
-        if half:  # 2 Hz
-            load = round(min(1000, (self.stats.compute_us[-1] / 20000.0) * 1000))
+        if half:  # 2 Hz; the compute of the last finished frame (this one finishes later)
+            loop_us = self.stats.compute_us[-1] if self.stats.compute_us else 0.0
+            load = round(min(1000, (loop_us / 20000.0) * 1000))
             v = self._battery_v or 0.0
             msgs.append(mav.sys_status_encode(0, 0, 0, load, round(v * 1000), -1, -1, 0, 0, 0,
                                               0, 0, 0))
-            msgs.append(mav.named_value_float_encode(ms, b"loop_us", self.stats.compute_us[-1]))
+            msgs.append(mav.named_value_float_encode(ms, b"loop_us", loop_us))
             msgs.append(mav.named_value_float_encode(ms, b"lat_ms", self.stack.latency * 1e3))
         self.gcs.send_many(msgs)
 

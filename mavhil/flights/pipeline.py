@@ -166,8 +166,9 @@ def _serve_steps(node, clock: list, control: int, out: int) -> bool:
         vehicle.allow(n_vehicle)
         gcs.allow(n_gcs)
         clock[0] = c
-        node.service()
+        node.service(finish=False)
         os.write(out, REPORT.pack(vehicle.written, gcs.written))
+        node.finish_frame()  # nothing to send: the parent need not wait for it
 
 
 def _serve_freely(node, clock: list, control: int, out: int, max_s: float = 600.0) -> bool:

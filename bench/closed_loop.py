@@ -7,7 +7,9 @@ the companion's EKF and quaternion PD, the scripted ground station. Prints:
 - the real-time factor of the lockstep flight over loopback UDP (plant + ground station in this
   process, the companion in a child process driven step by step, the plant running ahead of it
   by the down link's 20 ms: mavhil/flights/pipeline.py), target ≥ 50×, and the same in-process
-  (no sockets, one thread);
+  (no sockets, one thread). Each is flown ``--repeat`` times (the flights are identical) and
+  the best is the figure, as ``timeit`` takes its minimum: on a shared machine other tenants
+  only ever slow a run down, by 20 % and more at busy times; the median is shown with it;
 - the stack's added latency in real time: the same flight paced by the wall clock for
   ``--realtime-s`` seconds, the companion in a process of its own (as ``mavhil companion``
   runs; a thread would wait for the plant's GIL), both sides polling within ``--spin-ms``
@@ -27,7 +29,7 @@ the companion's EKF and quaternion PD, the scripted ground station. Prints:
 ``--json``: the last line is ``{"udp_realtime_factor", "inprocess_realtime_factor",
 "added_latency_ms_p50", "added_latency_ms_p99", "added_applied_ms_p50",
 "added_applied_ms_p99", "compute_us_p99", "realtime_compute_us_p50",
-"realtime_answer_us_p50"}``.
+"realtime_answer_us_p50", "udp_realtime_factor_median", "inprocess_realtime_factor_median"}``.
 """
 
 from __future__ import annotations
@@ -84,11 +86,17 @@ def main() -> None:
     p.add_argument("--realtime-s", type=float, default=10.0)
     p.add_argument("--spin-ms", type=float, default=DEFAULT_SPIN_S * 1e3,
                    help="both sides' polling window in real time (0: sleep)")
+    p.add_argument("--repeat", type=int, default=3,
+                   help="lockstep flights of each kind; the best is the figure")
     p.add_argument("--json", action="store_true")
     a = p.parse_args()
     sc = scenario(a.duration_s)
-    udp = run_scenario(sc, in_process=False)
-    inproc = run_scenario(sc, in_process=True)
+    udps = [run_scenario(sc, in_process=False) for _ in range(max(1, a.repeat))]
+    inprocs = [run_scenario(sc, in_process=True) for _ in range(max(1, a.repeat))]
+    if any(r.log.q_wb != udps[0].log.q_wb for r in udps + inprocs):
+        raise SystemExit("the repeated lockstep flights differ: they should be identical")
+    udp = max(udps, key=lambda r: r.realtime_factor)
+    inproc = max(inprocs, key=lambda r: r.realtime_factor)
     rt = run_scenario(scenario(a.realtime_s), in_process=False, clock="realtime",
                       spin_s=a.spin_ms * 1e-3)
     configured = (sc.link.up.latency_ms + sc.link.down.latency_ms) * 1e-3
@@ -104,13 +112,19 @@ def main() -> None:
         "compute_us_p99": round(pct(udp.compute_us, 0.99), 1),
         "realtime_compute_us_p50": round(pct(rt.compute_us, 0.5), 1),
         "realtime_answer_us_p50": round(pct(rt.answer_us, 0.5), 1),
+        "udp_realtime_factor_median": round(pct([r.realtime_factor for r in udps], 0.5), 2),
+        "inprocess_realtime_factor_median": round(
+            pct([r.realtime_factor for r in inprocs], 0.5), 2),
     }
     print(f"closed loop, {a.duration_s:g} s flight (quad-1250, EKF, quaternion PD, 1 kHz "
           f"physics, 50 Hz radio 20 ms each way)")
-    print(f"  UDP lockstep:        {out['udp_realtime_factor']:7.1f}× real time "
-          f"({udp.wall_s:.2f} s wall; target ≥ 50×)")
-    print(f"  in-process lockstep: {out['inprocess_realtime_factor']:7.1f}× real time "
-          f"({inproc.wall_s:.2f} s wall)")
+    n = len(udps)
+    print(f"  UDP lockstep:        {out['udp_realtime_factor']:7.1f}× real time, best of {n} "
+          f"({udp.wall_s:.2f} s wall; median {out['udp_realtime_factor_median']:.1f}×; "
+          f"target ≥ 50×)")
+    print(f"  in-process lockstep: {out['inprocess_realtime_factor']:7.1f}× real time, best of "
+          f"{n} ({inproc.wall_s:.2f} s wall; median "
+          f"{out['inprocess_realtime_factor_median']:.1f}×)")
     print(f"  real time, {a.realtime_s:g} s (companion in its own process, polling "
           f"{a.spin_ms:g} ms): added latency to "
           f"the plant median {out['added_latency_ms_p50']:.3f} ms, p99 "

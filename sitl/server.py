@@ -129,7 +129,6 @@ class SitlServer:
         self._t0_wall = t0_wall = time.monotonic() - ep.t / self.speed
         k = round(ep.t / period)
         up = ep.radio.up
-        catch_up = CATCH_UP_STEPS * ep.plant.dt
         while not self._done():
             t_frame = k * period
             while True:  # between frames: deliver up-link bytes, read the companion
@@ -139,22 +138,29 @@ class SitlServer:
                     self._answer_until = time.monotonic() + ANSWER_SPINS * self.spin_s
                 if plant_now >= t_frame:
                     break
-                due = up.next_due()
-                wake = t_frame
-                if due is None or due - plant_now > self.spin_s * self.speed:
-                    # (within spin_s of a delivery the physics waits: it would hold it up)
-                    self._catch_up(min(plant_now, t_frame))
-                    wake = min(wake, ep.t + catch_up)
-                if due is not None:
-                    wake = min(wake, due)
-                # (the wait is from the wall clock's now: the catch-up took time since plant_now)
-                self._read(wait=max(0.0, t0_wall + wake / self.speed - time.monotonic()),
-                           now=self._wall_now, spin=self._spin_window(due))
+                self._between_frames(plant_now, t_frame)
             self.stats.lateness.append((plant_now - t_frame) / self.speed)
             for d in ep.advance_to(t_frame):
                 self.link.send_bytes(d.data)
             self._frame()
             k += 1
+
+    def _between_frames(self, plant_now: float, t_frame: float) -> None:
+        """Real time, before the frame at plant time ``t_frame``: catch the physics up with
+        the wall clock, then wait, reading the companion, until the next thing is due: the
+        frame, the next catch-up, or the up link's next delivery. Within ``spin_s`` of that
+        delivery the physics waits instead, as it would hold the delivery up."""
+        ep = self.endpoint
+        due = ep.radio.up.next_due()
+        wake = t_frame
+        if due is None or due - plant_now > self.spin_s * self.speed:
+            self._catch_up(min(plant_now, t_frame))
+            wake = min(wake, ep.t + CATCH_UP_STEPS * ep.plant.dt)
+        if due is not None:
+            wake = min(wake, due)
+        # the wait runs to the wall time of wake from now: the catch-up took time
+        self._read(wait=max(0.0, self._t0_wall + wake / self.speed - time.monotonic()),
+                   now=self._wall_now, spin=self._spin_window(due))
 
     def _spin_window(self, due: float | None) -> tuple[float | None, float | None]:
         """Real time: the wall times to poll between in the next wait: while an answer is

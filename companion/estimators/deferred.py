@@ -13,7 +13,7 @@ nothing changed) the law flies on that prior, and ``update(frame, dt)`` — the 
 step, exactly as if it ran first — runs after the setpoint has gone (:meth:`finish`, which the
 node calls), or at the latest before the next frame's prior. The filter sees the same calls in
 the same order either way; only the law sees a frame's corrections one frame later. At 50 Hz,
-once converged, a correction turns the attitude by about 0.01° (a few tenths at most in hard
+once converged, a correction turns the attitude by under 0.01° typically (a few tenths at most in hard
 manoeuvres: tests/estimators/test_deferred.py); the bundled scenarios' metrics moved by under
 3 % on the quads and by millimetres on the tri-rotor when this came in.
 

@@ -13,9 +13,9 @@ nothing changed) the law flies on that prior, and ``update(frame, dt)`` — the 
 step, exactly as if it ran first — runs after the setpoint has gone (:meth:`finish`, which the
 node calls), or at the latest before the next frame's prior. The filter sees the same calls in
 the same order either way; only the law sees a frame's corrections one frame later. At 50 Hz,
-once converged, a correction turns the attitude by under 0.01° typically (a few tenths at most in hard
-manoeuvres: tests/estimators/test_deferred.py); the bundled scenarios' metrics moved by under
-3 % on the quads and by millimetres on the tri-rotor when this came in.
+once converged, a correction turns the attitude by under 0.01° typically (a few tenths at most
+in hard manoeuvres: tests/estimators/test_deferred.py); the bundled scenarios' metrics moved
+by under 3 % on the quads and by millimetres on the tri-rotor when this came in.
 
 Estimators without ``prior`` (the complementary filter, the AHRS pass-through: cheap) are
 updated at once.

@@ -14,8 +14,8 @@ the companion's EKF and quaternion PD, the scripted ground station. Prints:
   ``--realtime-s`` seconds, the companion in a process of its own (as ``mavhil companion``
   runs; a thread would wait for the plant's GIL), both sides polling within ``--spin-ms``
   of an expected datagram as the programs do by default (mavhil/link/wait.py; ``--spin-ms 0``
-  sleeps, as before: a wake-up costs ~0.4 ms a side on this VM). Reported: the loop latency up to the moment
-  the setpoint's bytes reached the plant (plant time when the server read them, minus the
+  sleeps, as before: a wake-up costs ~0.4 ms a side on this VM). Reported: the loop latency
+  up to the moment the setpoint's bytes reached the plant (plant time when the server read them, minus the
   sample time it answers) minus the configured up-link 20 ms — the stack's own part: the
   plant's send, UDP both ways, the companion's work, the plant's read (median and p99;
   targets ≤ 1 ms, ≤ 3 ms). Also shown: sample → applied minus the configured 40 ms, as the

@@ -21,8 +21,9 @@ Time: the companion's clock is the plant time of the newest sensor frame plus th
 since it arrived, so in lockstep the failsafes count plant time and in real time wall time.
 
 Waiting (:meth:`poll`, real time): the next frame is due one frame interval after the last
-one arrived; within ``spin_s`` either side of that the node polls its links instead of
-sleeping (mavhil/link/wait.py: a halted virtual CPU takes ~0.4 ms to wake for a datagram).
+one was there to read (the wait's return); within ``spin_s`` either side of that the node
+polls its links instead of sleeping (mavhil/link/wait.py: a halted virtual CPU takes ~0.4 ms
+to wake for a datagram).
 """
 
 from __future__ import annotations
@@ -93,6 +94,8 @@ class CompanionNode:
         self._battery_v: float | None = None
         self._last_frame_t: float | None = None
         self._frame_interval: float | None = None  # s, between the last two sensor frames
+        self._frame_wall = 0.0  # wall time the last sensor frame was found readable
+        self._woke: float | None = None  # wall time poll's wait returned (during service)
         self._unfinished_us: float | None = None  # µs of a frame whose finish_frame is due
         self._param_cursor: int | None = None
 
@@ -151,7 +154,9 @@ class CompanionNode:
         links = [self.vehicle] + ([self.gcs] if self.gcs is not None else [])
         ready = wait_readable([link.fileno() for link in links] + list(also), timeout,
                               *self.spin_window())
+        self._woke = self.wall()
         self.service()
+        self._woke = None
         return [fd for fd in also if fd in ready]
 
     def spin_window(self) -> tuple[float | None, float | None]:
@@ -159,7 +164,7 @@ class CompanionNode:
         the next sensor frame is due (None, None: no frame yet, or no spinning)."""
         if not self.spin_s > 0.0 or self._frame_interval is None:
             return None, None
-        due = self._plant_wall + self._frame_interval
+        due = self._frame_wall + self._frame_interval
         return due - self.spin_s, due + self.spin_s
 
     def service(self, finish: bool = True) -> None:
@@ -249,6 +254,9 @@ class CompanionNode:
                             latest.pop("range", None), latest.pop("gps", None),
                             latest.pop("battery", None), rpm)
         self._plant_t, self._plant_wall = imu.t, self.wall()
+        # when the frame was there to read: the wall time after the work of reading it (and
+        # after any late wake-up) would move the next spin window later each frame
+        self._frame_wall = self._woke if self._woke is not None else self._plant_wall
         self._last_sensor = imu.t
         dt = 0.02 if self._last_frame_t is None else min(0.1, max(1e-3, imu.t - self._last_frame_t))
         self._frame_interval = None if self._last_frame_t is None else dt

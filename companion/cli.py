@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--spin-ms", type=float, default=S, metavar="MS",
                    help="poll instead of sleeping within MS either side of when the next "
                         "sensor frame is due: a sleeping core takes ~0.4 ms to wake on a VM; "
-                        "0 = always sleep (default 1)")
+                        "0 = always sleep (default 2)")
 
 
 def settings(args: argparse.Namespace) -> dict:

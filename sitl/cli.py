@@ -98,7 +98,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--spin-ms", type=float, default=S, metavar="MS",
                    help="real-time clock: poll instead of sleeping within MS of an up-link "
                         "delivery and (3 MS) after one, until the answer comes: a sleeping "
-                        "core takes ~0.4 ms to wake on a VM; 0 = always sleep (default 1)")
+                        "core takes ~0.4 ms to wake on a VM; 0 = always sleep (default 2)")
     p.add_argument("--sensors", choices=("realistic", "ideal"), default=S,
                    help="sensor noise model (default realistic)")
     p.add_argument("--quiet", action="store_true", default=S, help="no summary at the end")

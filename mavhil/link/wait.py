@@ -26,8 +26,10 @@ from typing import Sequence
 
 __all__ = ["DEFAULT_SPIN_S", "wait_readable"]
 
-#: s, the polling window ``mavhil sitl`` and ``mavhil companion`` use by default (``--spin-ms``)
-DEFAULT_SPIN_S = 1e-3
+#: s, the polling window ``mavhil sitl`` and ``mavhil companion`` use by default (``--spin-ms``):
+#: at 1 ms a sleep before the window sometimes overslept into it here, and the frame was read
+#: a wake-up late (traced: one frame in ten, 0.6 ms late; at 2 ms none)
+DEFAULT_SPIN_S = 2e-3
 
 
 def wait_readable(fds: Sequence[int], timeout: float, spin_from: float | None = None,

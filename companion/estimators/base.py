@@ -3,7 +3,10 @@
 An estimator is a pure object: ``update(frame, dt) -> Estimate`` consumes one radio frame's
 :class:`mavhil.measurements.SensorFrame` (SI, body FRD / world NED, ../shared/DESIGN.md) and
 returns the companion's :class:`companion.estimate.Estimate`; ``reset()`` forgets its state.
-No I/O, no clock: ``dt`` (s) is the frame period the caller measured and clamped.
+No I/O, no clock: ``dt`` (s) is the frame period the caller measured and clamped. An estimator
+whose update is costly may also offer ``prior(frame, dt) -> Estimate``, its prediction through
+the frame's IMU with nothing changed: the law then flies on that, and the update follows the
+setpoint (companion/estimators/deferred.py).
 """
 
 from __future__ import annotations

@@ -16,18 +16,11 @@ import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink is imported)
 from pymavlink.dialects.v20 import common as mavlink2
 
 from mavhil.airframe import load_airframe
+from peer_codec import PeerCodec
 from sitl_thread import sitl_running
 
 M = mavlink2
 PX4 = (1, 1)  # PX4's sysid/compid
-
-
-class _Sink:
-    def __init__(self):
-        self.buf = bytearray()
-
-    def write(self, b) -> None:
-        self.buf.extend(b)
 
 
 class Px4Peer:
@@ -36,9 +29,8 @@ class Px4Peer:
     def __init__(self, port: int):
         self.sock = socket.create_connection(("127.0.0.1", port), timeout=5.0)
         self.sock.setblocking(False)
-        self._sink = _Sink()
-        self.mav = M.MAVLink(self._sink, srcSystem=PX4[0], srcComponent=PX4[1])
-        self.mav.robust_parsing = True
+        self.codec = PeerCodec(*PX4)
+        self.mav = self.codec.mav
         self.closed_by_plant = False
 
     def recv(self, timeout: float) -> list:
@@ -55,14 +47,11 @@ class Px4Peer:
             if not data:
                 self.closed_by_plant = True
                 break
-            out.extend(m for m in (self.mav.parse_buffer(data) or [])
-                       if m.get_type() != "BAD_DATA")
+            out.extend(self.codec.parse(data))
         return out
 
     def send(self, msg) -> None:
-        self.mav.send(msg)
-        data = bytes(self._sink.buf)
-        self._sink.buf.clear()
+        data = self.codec.pack(msg)
         self.sock.setblocking(True)
         try:
             self.sock.sendall(data)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from pymavlink import mavextra
 
+from peer_codec import PeerCodec
 from px4hil_peer import M, hover_u
 from mavhil import wire
 from mavhil.airframe import load_airframe
@@ -24,24 +25,15 @@ from sitl.state import Truth
 HOME = wire.Home()
 
 
-class _Sink:
-    def __init__(self):
-        self.buf = bytearray()
-
-    def write(self, b):
-        self.buf.extend(b)
-
-
 def _roundtrip(msg):
     """Pack with the plant's codec, parse with a separate pymavlink object."""
     data = Codec(1, 1).encode(msg)
-    parser = M.MAVLink(_Sink())
-    (out,) = parser.parse_buffer(data)
+    (out,) = PeerCodec().parse(data)
     return out
 
 
 def _mav():
-    return M.MAVLink(_Sink(), 1, 1)
+    return PeerCodec(1, 1).mav
 
 
 IMU = ImuSample(0.5, (0.01, -0.02, 0.03), (0.1, -0.2, -9.8), (2e-5, -1e-6, 4.4e-5), 31.0)
@@ -143,17 +135,9 @@ def _endpoint(altitude=None, command_timeout_s=0.5):
                                                 frame_rate=250.0))
 
 
-class _Px4:
+class _Px4(PeerCodec):
     def __init__(self):
-        self.sink = _Sink()
-        self.mav = M.MAVLink(self.sink, 1, 1)
-        self.mav.robust_parsing = True
-
-    def pack(self, msg) -> bytes:
-        self.mav.send(msg)
-        out = bytes(self.sink.buf)
-        self.sink.buf.clear()
-        return out
+        super().__init__(1, 1)
 
     def actuators(self, motors, armed=True, time_usec=0) -> bytes:
         controls = list(motors) + [0.0] * (16 - len(motors))

@@ -12,53 +12,17 @@ from __future__ import annotations
 import os
 import select
 import socket
-import time
 
 import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink is imported)
 from pymavlink.dialects.v20 import common as mavlink2
 
 from mavhil.airframe import load_airframe
+from peer_codec import PeerCodec
 from sitl_thread import Running
 
 M = mavlink2
 PLANT = (1, 1)  # sysid, compid of the plant on the vehicle link
 COMPANION = (1, 191)
-
-
-class _Sink:
-    def __init__(self):
-        self.buf = bytearray()
-
-    def write(self, b) -> None:
-        self.buf.extend(b)
-
-
-class PeerCodec:
-    """pymavlink's own MAVLink 2 packing and parsing (with its signing when given a key)."""
-
-    def __init__(self, sysid: int = COMPANION[0], compid: int = COMPANION[1],
-                 key: bytes | None = None, link_id: int = 0):
-        self._sink = _Sink()
-        self.mav = M.MAVLink(self._sink, srcSystem=sysid, srcComponent=compid)
-        self.mav.robust_parsing = True
-        if key is not None:
-            self.mav.signing.secret_key = key
-            self.mav.signing.link_id = link_id
-            self.mav.signing.sign_outgoing = True
-            # 10 µs units since 2015-01-01 (the spec's signing epoch)
-            self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
-
-    def pack(self, msg) -> bytes:
-        """Wire bytes of ``msg`` (next sequence number; signed if keyed)."""
-        self.mav.send(msg)
-        out = bytes(self._sink.buf)
-        self._sink.buf.clear()
-        return out
-
-    def parse(self, data: bytes) -> list:
-        """Messages pymavlink accepts from ``data`` (BAD_DATA dropped)."""
-        msgs = self.mav.parse_buffer(data) or []
-        return [m for m in msgs if m.get_type() != "BAD_DATA"]
 
 
 def hover_u(airframe_name: str = "quad-1250", v_batt: float | None = None) -> float:

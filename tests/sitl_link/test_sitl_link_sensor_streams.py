@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from sitl.sensors import SensorConfig, SensorSuite
-from sitl_link_peer import PeerCodec, lockstep_frame, pure_endpoint
+from peer_codec import PeerCodec
+from sitl_link_peer import lockstep_frame, pure_endpoint
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

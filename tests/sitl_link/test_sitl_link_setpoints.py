@@ -9,8 +9,9 @@ import math
 import pytest
 
 from mavhil.geometry import euler_to_quat, quat_to_euler
-from sitl_link_peer import (PeerCodec, UdpPeer, actuators, hover_u, lockstep_frame,
-                            pure_endpoint, serve_frames, statustexts)
+from peer_codec import PeerCodec
+from sitl_link_peer import (UdpPeer, actuators, hover_u, lockstep_frame, pure_endpoint,
+                            serve_frames, statustexts)
 from sitl_thread import sitl_running
 from sitl.flight_controller import (IGNORE_ATTITUDE, IGNORE_PITCH_RATE, IGNORE_ROLL_RATE,
                                     IGNORE_THRUST, IGNORE_YAW_RATE)

@@ -11,8 +11,9 @@ import os
 import pytest
 
 from mavhil.link import Signing
-from sitl_link_peer import (PeerCodec, UdpPeer, actuators, hover_u, lockstep_frame,
-                            of_type, pure_endpoint, serve_frames)
+from peer_codec import PeerCodec
+from sitl_link_peer import (UdpPeer, actuators, hover_u, lockstep_frame, of_type,
+                            pure_endpoint, serve_frames)
 from sitl_thread import sitl_running
 
 KEY = hashlib.sha256(b"mavhil plant endpoint test").digest()

@@ -53,15 +53,20 @@ def run(args: argparse.Namespace) -> int:
     result = run_scenario(sc, in_process=args.in_process, tlog_dir=args.tlog,
                           progress=sys.stderr.isatty())
     report = score(result)
-    if args.json:
-        print(json.dumps(to_jsonable(report)))
-    else:
-        print(summary_table(report))
+    report_out(args, lambda: to_jsonable(report), lambda: summary_table(report),
+               lambda: plot(result, args.plot))
+    return 0 if report["passed"] else 1
+
+
+def report_out(args: argparse.Namespace, jsonable, table, draw) -> None:
+    """What ``mavhil fly`` and ``mavhil latency`` print: with ``--json`` the object
+    ``jsonable()`` as one line, else the text ``table()``; with ``--plot PATH`` ``draw()``
+    makes the chart there, and (without --json) it says so."""
+    print(json.dumps(jsonable()) if args.json else table())
     if args.plot:
-        plot(result, args.plot)
+        draw()
         if not args.json:
             print(f"plot written to {args.plot}")
-    return 0 if report["passed"] else 1
 
 
 def require_matplotlib(command: str = "fly"):

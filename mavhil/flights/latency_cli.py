@@ -14,7 +14,6 @@ mavhil/flights/latency.py defines them) and where the loop degrades and goes uns
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 __all__ = ["add_arguments", "run", "plot"]
@@ -47,7 +46,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from mavhil.flights.latency import (Thresholds, parse_setting, parse_sweep, run_sweep,
                                         sweep_table, to_json)
-    from mavhil.flights.fly_cli import require_matplotlib
+    from mavhil.flights.fly_cli import report_out, require_matplotlib
     from mavhil.flights.scenario import load_scenario
 
     sweep = parse_sweep(args.sweep)
@@ -81,14 +80,8 @@ def run(args: argparse.Namespace) -> int:
                        in_process=args.in_process, on_point=on_point)
     if show:
         sys.stderr.write("\n")
-    if args.json:
-        print(json.dumps(to_json(result)))
-    else:
-        print(sweep_table(result))
-    if args.plot:
-        plot(result, args.plot)
-        if not args.json:
-            print(f"plot written to {args.plot}")
+    report_out(args, lambda: to_json(result), lambda: sweep_table(result),
+               lambda: plot(result, args.plot))
     return 0
 
 

@@ -7,7 +7,7 @@ import sys
 
 from mavhil.config import load_toml
 from mavhil.errors import ConfigError
-from mavhil.link.wait import DEFAULT_SPIN_S
+from mavhil.link.wait import DEFAULT_SPIN_S, SPIN_MS_PROBLEM, spin_ms_ok
 
 DEFAULTS = {"vehicle": "udpin:127.0.0.1:14540", "gcs": "udpout:127.0.0.1:14550",
             "output": "motors", "airframe": "quad-1250", "estimator": "complementary",
@@ -61,10 +61,8 @@ def build(s: dict):
     from mavhil.airframe import load_airframe
     from mavhil.link import Signing, open_link
 
-    spin = s["spin_ms"]
-    if not (isinstance(spin, (int, float)) and 0 <= spin <= 20):
-        raise ConfigError("companion", "spin_ms",
-                          f"must be a number of ms in [0, 20], got {spin!r}")
+    if not spin_ms_ok(s["spin_ms"]):
+        raise ConfigError("companion", "spin_ms", f"{SPIN_MS_PROBLEM}, got {s['spin_ms']!r}")
     airframe = load_airframe(s["airframe"])
     if airframe.tilting:  # fully actuated: backstepping pose control, nonlinear allocation
         from companion.trirotor import TriRotorStack, pose_law

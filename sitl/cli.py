@@ -16,7 +16,7 @@ import numpy as np
 
 from mavhil.config import load_toml
 from mavhil.errors import ConfigError
-from mavhil.link.wait import DEFAULT_SPIN_S
+from mavhil.link.wait import DEFAULT_SPIN_S, SPIN_MS_PROBLEM, spin_ms_ok
 
 IMPAIRMENTS = {  # name → (radio key, unit help, scale to the ChannelConfig unit)
     "latency-ms": ("latency_s", "fixed one-way latency in ms", 1e-3),
@@ -149,8 +149,8 @@ def _check(source: str, key: str, value) -> None:
         if not number() or value < 0:
             raise bad("must be a number of ms ≥ 0")
     elif key == "spin_ms":
-        if not number() or not 0 <= value <= 20:
-            raise bad("must be a number of ms in [0, 20]")
+        if not spin_ms_ok(value):
+            raise bad(SPIN_MS_PROBLEM)
 
 
 def settings(args: argparse.Namespace) -> dict:

@@ -24,12 +24,21 @@ import select
 import time
 from typing import Sequence
 
-__all__ = ["DEFAULT_SPIN_S", "wait_readable"]
+__all__ = ["DEFAULT_SPIN_S", "SPIN_MS_PROBLEM", "spin_ms_ok", "wait_readable"]
 
 #: s, the polling window ``mavhil sitl`` and ``mavhil companion`` use by default (``--spin-ms``):
 #: at 1 ms a sleep before the window sometimes overslept into it here, and the frame was read
 #: a wake-up late (traced: one frame in ten, 0.6 ms late; at 2 ms none)
 DEFAULT_SPIN_S = 2e-3
+#: what a bad ``--spin-ms`` is told (``spin_ms_ok`` False)
+SPIN_MS_PROBLEM = "must be a number of ms in [0, 20]"
+
+
+def spin_ms_ok(value) -> bool:
+    """A valid ``--spin-ms``: a finite number of ms in [0, 20] (a window past a 50 Hz frame's
+    20 ms would never sleep)."""
+    return (not isinstance(value, bool) and isinstance(value, (int, float))
+            and 0.0 <= value <= 20.0)
 
 
 def wait_readable(fds: Sequence[int], timeout: float, spin_from: float | None = None,

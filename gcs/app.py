@@ -36,13 +36,14 @@ from typing import Any, Callable, Mapping
 from rich.text import Text
 from textual import events, on
 from textual.app import App, ComposeResult
+from textual.await_complete import AwaitComplete
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
-from textual.screen import ModalScreen, Screen
+from textual.screen import Screen
 from textual.widgets import OptionList, Static
 from textual.widgets.option_list import Option
 
-from gcs.param_screen import ParamScreen, same
+from gcs.param_screen import Modal, ParamScreen, same
 from gcs.params import ParamMeta, ParamSync, check_value
 from gcs.pilot import KEY_AXES, THRUST_MODES, PilotBoard, PilotConfig, PilotInput
 from gcs.telemetry import TelemetryModel
@@ -189,14 +190,14 @@ class FlightScreen(Screen):
         self.app.pilot.release_drag()  # type: ignore[attr-defined]
 
 
-class HelpScreen(ModalScreen):
-    BINDINGS = [Binding("escape,question_mark", "app.pop_screen", "Close")]
+class HelpScreen(Modal):
+    BINDINGS = [Binding("escape,question_mark", "close", "Close")]
 
     def compose(self) -> ComposeResult:
         yield Static(HELP, id="help")
 
 
-class ConfirmArm(ModalScreen[bool]):
+class ConfirmArm(Modal):
     """Press y to arm; anything else cancels (SPACE is the emergency stop, taken by the app
     before this sees it)."""
 
@@ -205,10 +206,10 @@ class ConfirmArm(ModalScreen[bool]):
 
     def on_key(self, event) -> None:
         event.stop()
-        self.dismiss(event.key == "y")
+        self.close(event.key == "y")
 
 
-class ModePicker(ModalScreen[int | None]):
+class ModePicker(Modal):
     """The flight modes, numbered 1…n, the current one highlighted; a number or enter picks,
     escape cancels."""
 
@@ -238,13 +239,13 @@ class ModePicker(ModalScreen[int | None]):
             keys = list(self.modes)
             if 1 <= i <= len(keys):
                 event.stop()
-                self.dismiss(keys[i - 1])
+                self.close(keys[i - 1])
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
-        self.dismiss(int(event.option.id))
+        self.close(int(event.option.id))
 
     def action_cancel(self) -> None:
-        self.dismiss(None)
+        self.close(None)
 
 
 class GcsApp(App):
@@ -299,6 +300,7 @@ class GcsApp(App):
         self._board_was_stale = False
         self._state_seen = -1
         self._mode_request: tuple[str, float] | None = None
+        self._was_armed = False
         self._loop: asyncio.AbstractEventLoop | None = None
         self._exit_reason: str | None = None  # asked for before the loop ran
         self.attitude_every = 1  # redraw the horizon every n-th tick
@@ -336,6 +338,16 @@ class GcsApp(App):
     def on_unmount(self) -> None:
         if self.worker is not None:
             self.worker.stop()
+
+    def pop_screen(self):
+        """Pop the screen on top, never the flight screen under everything (a key that comes
+        after the one that closed a screen finds it already gone)."""
+        if len(self.screen_stack) <= 1 or isinstance(self.screen, FlightScreen):
+            async def nothing() -> None:
+                return None
+
+            return AwaitComplete(nothing())
+        return super().pop_screen()
 
     async def on_event(self, event: events.Event) -> None:
         """SPACE is the emergency stop before anything else sees it (module docstring)."""
@@ -391,6 +403,11 @@ class GcsApp(App):
         tm = self.telemetry
         if not tm.have_heartbeat:
             return  # no vehicle yet: z stays a plain throttle
+        if tm.armed and not self._was_armed:  # armed again: the emergency stop is over
+            flight = self.get_screen_stack_flight()
+            if flight is not None and flight.pad is not None:
+                flight.banner.estop = False
+        self._was_armed = tm.armed
         mode = tm.mode
         req = self._mode_request
         if req is not None:
@@ -454,7 +471,7 @@ class GcsApp(App):
         self.pilot.set_thrust(0.0)
         self._say("EMERGENCY STOP: force disarm sent", 2)
         if isinstance(self.screen, ConfirmArm):
-            self.screen.dismiss(False)
+            self.screen.close(False)
         flight = self.get_screen_stack_flight()
         if flight is not None and flight.pad is not None:
             banner = flight.banner

@@ -9,7 +9,7 @@ each PARAM_SET) and the metadata (gcs/params.py); the list is fetched by the app
 12 of 50 …, asked again 2×"). Enter on a row puts the value in the edit field, selected, so a
 typed or pasted value replaces it; enter sends it, if ``check_value`` passes (else the reason
 shows under the field and nothing is sent). The state column follows the echo: awaiting it,
-the value the vehicle confirmed, or REFUSED with the value it kept. ``ctrl+s`` saves every
+the value the vehicle confirmed (``echo 0.58 ✓``), or REFUSED with the value it kept. ``ctrl+s`` saves every
 value to a file, ``ctrl+o`` loads one: each value checked, the ones that pass and differ sent,
 the rest named. SPACE stays the emergency stop here too (the app takes it before any field).
 """
@@ -32,12 +32,12 @@ from gcs.params import ParamMeta, check_value, read_params, save_params
 from gcs.widgets import KeyBar
 from mavhil.errors import ConfigError
 
-__all__ = ["ParamScreen", "FilePrompt", "COLUMNS"]
+__all__ = ["ParamScreen", "FilePrompt", "Modal", "COLUMNS"]
 
-#: (key, heading, width)
-COLUMNS = (("name", "name", 16), ("value", "value", 10), ("unit", "unit", 6),
-           ("range", "range", 13), ("default", "default", 9), ("mod", "", 1),
-           ("state", "state", 26))
+#: (key, heading, width): 78 cells with the cells' padding, so 80 columns show them all,
+#: the echo of a PARAM_SET beside the value
+COLUMNS = (("name", "name", 16), ("value", "value", 9), ("mod", "", 1), ("state", "echo", 14),
+           ("unit", "unit", 6), ("range", "range", 11), ("default", "default", 7))
 KEYS = (("esc", "back"), ("enter", "edit/send"), ("/", "search"), ("^s", "save"),
         ("^o", "load"), ("^r", "reload"))
 
@@ -66,7 +66,24 @@ class ValueCheck(Validator):
         return self.success()
 
 
-class FilePrompt(ModalScreen[str | None]):
+class Modal(ModalScreen):
+    """A modal screen that closes once: ``close(result)`` dismisses it only while it is the
+    screen on top and not closed yet, so a second key that was already on its way (two quick
+    escapes, a double enter) does nothing rather than close what lies under it."""
+
+    _dismissed = False  # (not _closed: that is the message pump's own)
+
+    def close(self, result=None) -> None:
+        if self._dismissed or self.app.screen is not self:
+            return
+        self._dismissed = True
+        self.dismiss(result)
+
+    def action_close(self) -> None:
+        self.close(None)
+
+
+class FilePrompt(Modal):
     """Asks for a file path (enter: that path; escape: None)."""
 
     BINDINGS = [Binding("escape", "cancel", "Cancel")]
@@ -82,10 +99,10 @@ class FilePrompt(ModalScreen[str | None]):
 
     @on(Input.Submitted)
     def _done(self, event: Input.Submitted) -> None:
-        self.dismiss(event.value.strip() or None)
+        self.close(event.value.strip() or None)
 
     def action_cancel(self) -> None:
-        self.dismiss(None)
+        self.close(None)
 
 
 class ParamScreen(Screen):
@@ -186,17 +203,17 @@ class ParamScreen(Screen):
     def _cells(self, p) -> tuple:
         m = self.meta.get(p.name) or ParamMeta()
         if p.requested is not None:
-            state = Text(f"sent {p.requested:g}, awaiting echo", style="#ffaf00")
+            state = Text(f"sent {p.requested:g} …", style="#ffaf00")
         elif p.refused:
-            state = Text(f"REFUSED {p.refused_value:g} (kept {p.value:g})", style="bold red")
+            state = Text(f"REFUSED, kept {p.value:g}", style="bold red")
         elif p.accepted:
-            state = Text(f"set, echo {p.value:g} ok", style="green")
+            state = Text(f"echo {p.value:g} ✓", style="green")
         else:
             state = Text("")
         value = f"{p.value:g}" if math.isfinite(p.value) else "?"
         mod = Text("●", style="bold #ffd000") if self._modified(p) else Text("")
-        return (Text(p.name), Text(value, style="bold" if mod else ""), Text(m.unit),
-                Text(m.range_text()), Text(_g(m.default)), mod, state)
+        return (Text(p.name), Text(value, style="bold" if mod else ""), mod, state,
+                Text(m.unit), Text(m.range_text()), Text(_g(m.default)))
 
     def _describe(self, name: str) -> Text:
         m = self.meta.get(name)
@@ -280,6 +297,8 @@ class ParamScreen(Screen):
 
     # ------------------------------------------------------------ actions
     def action_back(self) -> None:
+        if self.app.screen is not self:
+            return  # a second escape on its way after the first closed this screen
         if self._editing is not None or self.focused is self.query_one("#search"):
             self._stop_editing()
             return

@@ -152,7 +152,7 @@ async def test_param_screen_lists_and_sets(peer):
                     peer)
         ps = peer.of("PARAM_SET")[-1]
         assert ps.param_value == pytest.approx(5.25) and ps.target_system == 1
-        await until(pilot, lambda: "set, echo 5.25 ok" in screen_text(app), peer)
+        await until(pilot, lambda: "echo 5.25 ✓" in screen_text(app), peer)
         assert app.telemetry.params["ATT_KP"].value == pytest.approx(5.25)
         # a refused value
         await pilot.press("down", "enter")

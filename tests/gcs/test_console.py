@@ -13,7 +13,7 @@ from gcs_helpers import ManualClock, Peer, screen_text, until
 from textual import events
 from textual.widgets import DataTable, Input, OptionList
 
-from gcs.app import ConfirmArm, GcsApp, HelpScreen, ModePicker, ParamScreen
+from gcs.app import ConfirmArm, FlightScreen, GcsApp, HelpScreen, ModePicker, ParamScreen
 from gcs.link_worker import LinkWorker
 from gcs.param_screen import FilePrompt
 from gcs.params import ParamMeta, read_params
@@ -152,9 +152,13 @@ async def test_parameters_load_by_themselves_with_progress_and_retries(peer):
         assert len(peer.of("PARAM_REQUEST_LIST")) == 3
 
 
-async def test_a_pasted_value_arrives_whole(peer):
-    app = make_app(peer)
-    async with app.run_test(size=SIZE) as pilot:
+@pytest.mark.parametrize("size", [(80, 24), SIZE], ids=lambda s: f"{s[0]}x{s[1]}")
+async def test_a_pasted_value_arrives_whole(peer, size):
+    """The value arrives whole and its echo shows beside it, at 80 × 24 too (with every
+    metadata column filled)."""
+    meta = {"ATT_KD": ParamMeta(unit="rad/s", lo=-1000.0, hi=1000.0, default=0.125)}
+    app = make_app(peer, param_meta=meta)
+    async with app.run_test(size=size) as pilot:
         await open_params(pilot, app, peer)
         edit = await edit_first(pilot, app, "ATT_KD")
         assert edit.value == "0.2"
@@ -164,7 +168,7 @@ async def test_a_pasted_value_arrives_whole(peer):
         await until(pilot, lambda: any(m.param_id == "ATT_KD" for m in peer.of("PARAM_SET")),
                     peer)
         assert peer.of("PARAM_SET")[-1].param_value == pytest.approx(0.58)
-        await until(pilot, lambda: "set, echo 0.58 ok" in screen_text(app), peer)
+        await until(pilot, lambda: "echo 0.58 ✓" in screen_text(app), peer)
 
 
 @pytest.mark.parametrize("typed,why", [("0.", None), ("abc", "not a number"),
@@ -317,6 +321,25 @@ async def test_after_a_reconnect_the_banner_says_what_happened(peer):
         assert "no messages" not in screen_text(app)
 
 
+async def test_the_emergency_stop_banner_goes_when_the_vehicle_arms_again(peer):
+    """A take-off arms by itself (no ctrl+a): the banner said EMERGENCY STOP all through the
+    next flight."""
+    app = make_app(peer)
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: bool(peer.conn.clients), peer)
+        peer.heartbeat(True, ALT_HOLD)
+        await until(pilot, lambda: app.telemetry.armed, peer)
+        banner = app.screen.query_one("#state")
+        await pilot.press("space")
+        peer.heartbeat(False, ALT_HOLD)
+        await until(pilot, lambda: not app.telemetry.armed, peer)
+        assert "EMERGENCY STOP" in str(banner.render())
+        await pilot.press("t")  # the take-off arms
+        peer.heartbeat(True, ALT_HOLD)
+        await until(pilot, lambda: app.telemetry.armed, peer)
+        await until(pilot, lambda: "EMERGENCY STOP" not in str(banner.render()), loops=100)
+
+
 async def test_a_crash_is_shown(peer):
     app = make_app(peer)
     async with app.run_test(size=SIZE) as pilot:
@@ -364,3 +387,32 @@ def test_an_error_that_ends_the_console_is_a_failure(monkeypatch):
     args = type("A", (), {"connect": "udpout:127.0.0.1:9", "signing_key": None, "tlog": None,
                           "pilot_board": None, "print_cpu": False, "param_meta": None})()
     assert cli.run(args) == 1
+
+
+# ------------------------------------------------------------------ keys that come in bursts
+def burst(app, *keys: str) -> None:
+    """Keys queued at once, as a terminal delivers a fast typist's or a script's: each is
+    handled after the one before it has changed the screen."""
+    for key in keys:
+        app.post_message(events.Key(key, None))
+
+
+@pytest.mark.parametrize("place,keys", [
+    ("params table", ("escape", "escape", "escape")),
+    ("help", ("escape", "escape")),
+    ("mode picker", ("escape", "escape")),
+    ("arm confirm", ("n", "n")),
+    ("file prompt", ("escape", "escape", "escape")),
+])
+async def test_a_burst_of_closing_keys_never_closes_the_flight_screen(peer, place, keys):
+    """Two quick escapes closed the parameter screen and then tried to close the flight
+    screen under it: the console died (ScreenStackError)."""
+    app = make_app(peer)
+    async with app.run_test(size=SIZE) as pilot:
+        await go_to(place, pilot, app, peer)
+        burst(app, *keys)
+        for _ in range(20):
+            await pilot.pause(0.01)
+        assert app.is_running and app.return_code is None
+        assert isinstance(app.screen, (FlightScreen, ParamScreen))
+        assert len(app.screen_stack) >= 1

@@ -17,7 +17,7 @@ or the plant's and the companion's vehicle link) and returns a :class:`Review`:
   ``battery``, ``emergency``, ``cut``, ``crash``), and the refusals;
 - **take-off, landing and crash** by gcs/flight_events.py from the altitude: on the GCS link
   LOCAL_POSITION_NED (−z, −vz); on the vehicle link DISTANCE_SENSOR (the height over the
-  ground, m; out of range near the ground: 0) and its rate of change;
+  ground, m; out of range near the ground: 0) and its rate (a fit over 0.25 s of readings);
 - **tilt**: the maximum, airborne, of ``acos(cos φ cos θ)`` from ATTITUDE or
   ATTITUDE_QUATERNION (on the vehicle link the plant's AHRS);
 - **latency**: the loop latency the companion flew with (NAMED_VALUE_FLOAT ``lat_ms``, GCS link)
@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Iterable
 
@@ -47,6 +48,7 @@ CUSTOM_MODE_ENABLED = 1
 MAV_TYPE_GCS = 6
 FAILSAFE = re.compile(r"failsafe|lost|landing|battery|emergency|cut|crash", re.I)
 REFUSED = re.compile(r"refused|rejected|denied", re.I)
+RANGE_SLOPE_S = 0.25  # s, the range readings a climb rate is fitted to
 
 
 @dataclass
@@ -76,6 +78,17 @@ class Review:
         return [e for e in self.events if e["kind"] == "crash"]
 
 
+def _slope(points) -> float:
+    """Least-squares slope of (x, y) points (0 for fewer than two distinct x)."""
+    n = len(points)
+    if n < 2:
+        return 0.0
+    mx = sum(x for x, _ in points) / n
+    my = sum(y for _, y in points) / n
+    sxx = sum((x - mx) ** 2 for x, _ in points)
+    return sum((x - mx) * (y - my) for x, y in points) / sxx if sxx > 0 else 0.0
+
+
 def _pct(xs: list[float], q: float) -> float:
     s = sorted(xs)
     return s[min(len(s) - 1, int(q * len(s)))]
@@ -92,7 +105,8 @@ class _Reader:
         self.state: tuple[bool, str] | None = None
         self.state_t = 0.0
         self.flight = FlightEvents()
-        self.range_prev: tuple[float, float] | None = None
+        self.range_recent: deque[tuple[float, float]] = deque()  # in range: (stamp s, m)
+        self.range_low = True  # the last reading in range was under 1 m (or none yet)
         self.latency: list[float] = []
         self.kinds: set[str] = set()
 
@@ -201,19 +215,32 @@ class _Reader:
     def _DISTANCE_SENSOR(self, t: float, msg) -> None:
         """The height from a downward range reading: in range, that; out of range (reported
         as max + 1 cm) after a reading under 1 m or before any, on the ground (below its
-        minimum); else unknown (above its maximum)."""
+        minimum); else unknown (above its maximum).
+
+        The climb rate is the least-squares slope of the readings in range of the last
+        ``RANGE_SLOPE_S`` (0.25 s), by their own stamps (the tlog's receive times bunch). A
+        difference of two readings 40 ms apart made the ~2 cm noise ±1.5 m/s, and the step
+        from the last reading (20–30 cm) to the ground in one report read as a 3 m/s crash
+        the plant never had: a reading taken as the ground has no rate. The slope lags a fall
+        by half the window (~1.2 m/s in free fall)."""
         if "LOCAL_POSITION_NED" in self.kinds:
             return
         lo, hi, d = msg.min_distance, msg.max_distance, msg.current_distance
-        prev = self.range_prev
+        recent = self.range_recent
         if lo <= d <= hi:
-            h = d / 100.0
-        elif prev is None or prev[1] < 1.0:
-            h = 0.0
+            h, stamp = d / 100.0, msg.time_boot_ms * 1e-3
+            if recent and not 0.0 < stamp - recent[-1][0] < 1.0:
+                recent.clear()  # a stamp that steps back or a gap: start again
+            recent.append((stamp, h))
+            while recent[0][0] < stamp - RANGE_SLOPE_S:
+                recent.popleft()
+            climb = _slope(recent)
+            self.range_low = h < 1.0
+        elif self.range_low:
+            h, climb = 0.0, None
+            recent.clear()
         else:
             return
-        self.range_prev = (t, h)
-        climb = (h - prev[1]) / (t - prev[0]) if prev is not None and t > prev[0] else 0.0
         self._altitude(t, h, climb)
 
     # ------------------------------------------------------------ motors, latency

@@ -116,3 +116,33 @@ def test_a_file_that_is_not_a_tlog_is_refused(tmp_path):
     assert r.stderr.strip() == f"mavhil log: {junk}: tlog: no MAVLink messages in it (not a tlog?)"
     r = run_mavhil("log", str(tmp_path / "missing.tlog"))
     assert r.returncode == 2 and "no such tlog" in r.stderr
+
+
+def range_flight(path, descent_mps: float) -> None:
+    """The plant's tlog of a flight read by DISTANCE_SENSOR (20 cm to 3 m, out of range below:
+    max + 1 cm), readings 40 and 60 ms apart with 2 cm of noise (seeded): on the ground 1 s,
+    up at 1 m/s to 2.5 m, held, down at ``descent_mps`` to the ground."""
+    import random
+
+    rng = random.Random(7)
+    w = TlogWriter(path)
+    w.put(0.0, "heartbeat", 2, 12, 128, 0, 4)
+    t = 0.0
+    for k in range(300):
+        t += 0.04 if k % 2 else 0.06
+        h = min(max(0.0, t - 1.0), 2.5, max(0.0, 2.5 - descent_mps * (t - 5.0)))
+        cm = round((h + rng.gauss(0.0, 0.02)) * 100) if h >= 0.2 else 301
+        w.put(t, "distance_sensor", int(t * 1000), 20, 300, cm, 0, 0, 25, 0)
+    w.close()
+
+
+@pytest.mark.parametrize("descent,kind", [(0.5, "landing"), (1.5, "landing"), (6.0, "crash")])
+def test_a_touchdown_read_by_the_range_finder(tmp_path, descent, kind):
+    """The plant's tlog: the step from the last in-range 0.2-0.3 m to the ground in one report,
+    and the difference of two noisy readings 40 ms apart, read a 0.5 m/s landing as a 3 m/s
+    touchdown (a crash the plant never had)."""
+    path = tmp_path / "sitl.tlog"
+    range_flight(path, descent)
+    r = review(read_tlog(path))
+    assert [e["kind"] for e in r.events] == ["takeoff", kind]
+    assert r.events[-1]["speed"] == pytest.approx(descent, abs=0.4 if kind == "landing" else 1.5)

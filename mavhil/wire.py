@@ -145,13 +145,19 @@ def highres_imu(mav: M.MAVLink, imu: ImuSample, baro: BaroSample | None = None):
     return mav.highres_imu_encode(*imu_fields(imu, baro))
 
 
+BARO_RANGE_PA = (1e3, 1.2e5)  # a static pressure a vehicle can read: 10 hPa (31 km) .. 1200 hPa
+
+
 def decode_highres_imu(msg) -> tuple[ImuSample, BaroSample | None]:
+    """The IMU (its values as sent: the estimators judge them) and the barometer when its
+    bit is set and its pressure is one a vehicle can read (BARO_RANGE_PA, finite)."""
     t = msg.time_usec * 1e-6
     imu = ImuSample(t, (msg.xgyro, msg.ygyro, msg.zgyro), (msg.xacc, msg.yacc, msg.zacc),
                     (msg.xmag * GAUSS, msg.ymag * GAUSS, msg.zmag * GAUSS), msg.temperature)
     baro = None
-    if msg.fields_updated & (1 << 9):
-        baro = BaroSample(t, msg.abs_pressure * HPA, msg.temperature)
+    pa = msg.abs_pressure * HPA
+    if msg.fields_updated & (1 << 9) and BARO_RANGE_PA[0] <= pa <= BARO_RANGE_PA[1]:
+        baro = BaroSample(t, pa, msg.temperature)
     return imu, baro
 
 

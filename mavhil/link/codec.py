@@ -27,6 +27,7 @@ its parse and ``decode`` of the same bytes only does the accounting.
 
 from __future__ import annotations
 
+import struct
 import time
 from typing import Callable, Optional
 
@@ -119,7 +120,14 @@ class Codec:
         """Pack `msg` (a pymavlink message object) with our ids and next sequence number, signed
         if configured; count and record it; return the packet bytes (first byte 0xFD)."""
         mav = self.mav
-        buf = msg.pack(mav)
+        try:
+            buf = msg.pack(mav)
+        except (struct.error, TypeError, ValueError, OverflowError) as exc:
+            # a value its field cannot hold (a bug upstream: values are clamped, wrapped or
+            # refused before packing): dropped and counted, never raised into a flight loop
+            self.stats.encode_errors += 1
+            self.stats.last_encode_error = f"{msg.get_type()}: {exc}"
+            return b""
         mav.seq = (mav.seq + 1) & 0xFF
         self._after_pack(buf)
         return buf

@@ -29,6 +29,7 @@ __all__ = ["LinkStats", "SenderStats", "RateMeter", "REORDER_WINDOW", "MAX_REFUS
 REORDER_WINDOW = 16
 #: distinct reasons kept in ``LinkStats.refused``; the unsigned ones beyond go under one
 MAX_REFUSED_REASONS = 32
+MAX_SENDERS = 64  # (sysid, compid) pairs whose sequence numbers are followed
 
 
 class RateMeter:
@@ -110,7 +111,8 @@ class LinkStats:
     "replay", "stale stream", "future timestamp", "MAVLink 1"; at most
     ``MAX_REFUSED_REASONS`` message types), ``refusals`` their total
     (`mavhil.link.rejections` reports them).
-    Transport:
+    Encoding: ``encode_errors`` (a message with a value its field cannot hold, dropped instead of
+    raised; ``last_encode_error`` says which). Transport:
     ``tx_dropped`` (a packet we could not hand to the transport: no peer yet, disconnected,
     would block, network error). Peers (a udpin link, `mavhil.link.peers`): ``rx_ignored``
     (datagrams not read: from a sender other than a one-peer link's peer, while that peer is
@@ -141,6 +143,8 @@ class LinkStats:
     mavlink1: int = 0
     refusals: int = 0
     tx_dropped: int = 0
+    encode_errors: int = 0
+    last_encode_error: str = ""
     rx_ignored: int = 0
     peer_takeovers: int = 0
     rtt_s: float = float("nan")
@@ -163,6 +167,8 @@ class LinkStats:
         key = (hdr.srcSystem, hdr.srcComponent)
         s = self.senders.get(key)
         if s is None:
+            if len(self.senders) >= MAX_SENDERS:  # a flood of forged ids: not tracked
+                return
             s = self.senders[key] = SenderStats()
         s.on_seq(hdr.seq)
         name = msg._type
@@ -236,6 +242,8 @@ class LinkStats:
             f"{self.bytes_out} B, lost {self.lost} ({100.0 * self.loss_fraction:.1f}%), "
             f"crc {self.crc_errors}, sig {self.signature_errors}, tx dropped {self.tx_dropped}",
         ]
+        if self.encode_errors:
+            lines.append(f"not encoded {self.encode_errors} (last: {self.last_encode_error})")
         if self.refused:
             lines.append("refused " + ", ".join(f"{why} {n}" for why, n in self.refused.items()))
         if self.rx_ignored:

@@ -37,3 +37,22 @@ def test_udp_links_parse_datagrams_and_streams_do_not():
         assert link.codec.datagrams
     finally:
         link.close()
+
+
+def test_a_value_a_field_cannot_hold_is_counted_and_dropped_never_raised():
+    codec = Codec(1, 1)
+    msg = mavlink2.MAVLink_sys_status_message(0, 0, 0, 0, 70000, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert codec.encode(msg) == b""  # voltage_battery is a uint16
+    assert codec.stats.encode_errors == 1 and "SYS_STATUS" in codec.stats.last_encode_error
+    assert codec.stats.packets_out == 0
+
+
+def test_a_pressure_no_vehicle_reads_is_no_barometer_sample():
+    from mavhil import wire
+    mav = mavlink2.MAVLink(None, 1, 1)
+    for hpa, ok in ((1013.25, True), (-1e9, False), (0.0, False), (float("nan"), False),
+                    (1e9, False)):
+        msg = mavlink2.MAVLink_highres_imu_message(1, 0, 0, -9.8, 0, 0, 0, 0.2, 0, 0.4, hpa,
+                                                   0, 0, 20.0, 0b1111111111111)
+        _, baro = wire.decode_highres_imu(msg)
+        assert (baro is not None) == ok, hpa

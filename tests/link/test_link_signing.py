@@ -295,9 +295,8 @@ def test_refusal_reasons_are_bounded():
     types = sorted(mavlink2.mavlink_map.values(), key=lambda c: c.msgname)[:60]
     refused = 0
     for cls in types:
-        try:
-            pkt = plain.encode(_default(cls))
-        except Exception:  # noqa: BLE001 - a type whose all-zero fields do not pack
+        pkt = plain.encode(_default(cls))
+        if not pkt:  # a type whose all-zero fields do not pack (counted, not raised)
             continue
         refused += rx.decode(pkt) == []
     assert refused > 40

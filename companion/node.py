@@ -35,6 +35,7 @@ to wake for a datagram).
 
 from __future__ import annotations
 
+import logging
 import math
 import sys
 import time
@@ -46,6 +47,7 @@ from companion.ground import GcsSide
 from companion.latency import LinkLatency
 from companion.vehicle_time import AHEAD, BACK, NEW, STALE, VehicleTime
 from companion.modes import Mode, Supervisor, VehicleStatus
+from companion.param_file import ParamFile
 from companion.params import stack_params
 from mavhil import wire
 from mavhil.contract import AUTOPILOT_COMPID, LOOP_MS, MODE_NUMBERINGS, UNSIGNED, VEHICLE_SYSID
@@ -57,6 +59,7 @@ from mavhil.window import window
 
 __all__ = ["CompanionNode", "NodeStats"]
 
+log = logging.getLogger(__name__)
 OUTPUTS = ("motors", "attitude")
 VEHICLE = (VEHICLE_SYSID, AUTOPILOT_COMPID)  # who speaks on the vehicle link
 OVERSPEED = 1.5  # × the motor's top speed: an ESC report above it is not a rotor's
@@ -101,9 +104,11 @@ class CompanionNode:
         self.params.add_dataclass(self.latency.param_prefix, lambda: self.latency.config,
                                   self.latency.configure)
         self.params_path = params_path
-        if params_path:
-            self.params.load(params_path)
+        # a bad file is reported and the last good one loaded (companion/param_file.py)
+        self.param_file = ParamFile(params_path) if params_path else None
+        problems = self.param_file.load(self.params) if self.param_file else []
         self.ground = GcsSide(gcs, self) if gcs is not None else None
+        self._report_param_file(problems)
         self.last_output = None  # the stack's FrameOutput of the newest frame
         self._latest: dict[str, object] = {}  # what arrived since the last frame
         self._newest: dict[str, object] = {}  # the newest of each kind, in whichever frame
@@ -256,6 +261,9 @@ class CompanionNode:
             self.ground.housekeeping(self.wall())
             for text in self.rejections.poll(self.wall()):
                 self.ground.text(4, text)
+            if self._param_notice and self.ground.last_heard is not None:
+                self.ground.text(4, self._param_notice)
+                self._param_notice = None
         self.supervisor.update(self.status(now))
         self._flush_notices()
 
@@ -292,7 +300,9 @@ class CompanionNode:
         elif kind == "NAMED_VALUE_FLOAT" and msg.name.rstrip("\0") == LOOP_MS:
             self.latency.report(msg.value * 1e-3, msg.time_boot_ms * 1e-3)
         elif kind == "STATUSTEXT" and self.ground is not None:
-            self.ground.text(msg.severity, msg.text)
+            # passed on as text (the console shows controls as their pictures); a severity
+            # past DEBUG (7) is no MAV_SEVERITY, and read as the least severe
+            self.ground.text(min(msg.severity, 7), msg.text)
 
     def _check_pack(self, volts: float) -> None:
         """Refused unless the pack could read this: between half its cells' empty voltage and
@@ -459,6 +469,18 @@ class CompanionNode:
                 print(f"companion: {note}", file=sys.stderr)
                 if self.ground is not None:
                     self.ground.text(4, note)
+
+    def _report_param_file(self, problems: list[str]) -> None:
+        """The start-up problems of the parameter file: each a log line now, and one
+        STATUSTEXT once a ground station is heard (:meth:`_housekeeping`)."""
+        self._param_notice = None
+        if not problems:
+            return
+        for problem in problems:
+            log.warning("companion: %s", problem)
+        kept = self.param_file.loaded_from == self.param_file.backup
+        self._param_notice = "Params file bad: " + ("last good copy loaded" if kept
+                                                    else "defaults in force")
 
     def _flush_notices(self) -> None:
         for n in self.supervisor.take_notices() + self.latency.take_notices():

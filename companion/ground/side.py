@@ -128,9 +128,10 @@ class GcsSide:
     # ------------------------------------------------------------ out
 
     def housekeeping(self, wall: float) -> None:
-        """Each service of the links: what the streams owe (replies to requests, a mode
-        change); once a second (wall time) the heartbeat, and a chunk of a pending parameter
-        list."""
+        """Every pass of the node's loop: the parameter values taken in it saved, and what the
+        streams owe (replies to requests, a mode change); once a second (wall time): the
+        heartbeat, and a chunk of a pending parameter list."""
+        self.parameters.save()
         self.streams.service()
         if self.streams.beat(wall):
             self.parameters.send_chunk()

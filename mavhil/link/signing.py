@@ -88,9 +88,10 @@ def load_key_file(path: str | os.PathLike, *, create: bool = True) -> bytes:
     """Read a 32-byte key from `path` (64 hex digits, or 32 raw bytes).
 
     If the file is missing and `create`, a new random key (os.urandom, a cryptographic source —
-    not the simulation's seeded generator) is written as hex with mode 0600 (its folder must
-    exist). Raises ConfigError naming the file if it cannot be read or created (a folder, no
-    permission) or holds something else. Warns if the file is readable by others.
+    not the simulation's seeded generator) is written as hex with mode 0600 (if another
+    process creates it first, its key is read). Raises ConfigError naming the file if it
+    holds something else, is a directory or cannot be read or created. Warns if the file is
+    readable by others.
     """
     path = os.fspath(path)
     try:
@@ -103,8 +104,13 @@ def load_key_file(path: str | os.PathLike, *, create: bool = True) -> bytes:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     except FileExistsError:  # another program created it between our look and our create
         return load_key_file(path, create=False)
-    except OSError as e:
-        raise ConfigError(path, "signing key", f"cannot create: {e.strerror}") from None
+    except FileNotFoundError:
+        raise ConfigError(path, "signing key", f"cannot create it: folder "
+                                               f"{os.path.dirname(path) or '.'} does not exist"
+                          ) from None
+    except OSError as exc:
+        raise ConfigError(path, "signing key", f"cannot create it: "
+                                               f"{(exc.strerror or str(exc)).lower()}") from None
     try:
         os.fchmod(fd, 0o600)
         os.write(fd, key.hex().encode("ascii") + b"\n")
@@ -121,8 +127,10 @@ def _read_key(path: str) -> bytes:
             mode = os.fstat(f.fileno()).st_mode
     except FileNotFoundError:
         raise
-    except OSError as e:  # a folder, no permission, an unreadable device
-        raise ConfigError(path, "signing key", f"cannot read: {e.strerror}") from None
+    except IsADirectoryError:
+        raise ConfigError(path, "signing key", "is a directory, not a file") from None
+    except OSError as exc:  # no permission, an unreadable device
+        raise ConfigError(path, "signing key", (exc.strerror or str(exc)).lower()) from None
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         warnings.warn(f"{path}: signing key file is accessible by group/others "
                       f"(mode {stat.S_IMODE(mode):o}); chmod 600 it", stacklevel=3)

@@ -323,7 +323,13 @@ def native_flow(tmp_path_factory):
         # the driver checks what MAVSDK says; the companion's record says what it did
         kill = verdicts.get("kill")
         if kill and kill[0]:
+            # the companion's next 1 Hz HEARTBEAT says it: MAVSDK may have read a stale False
+            # while the one after the kill was still to come
+            deadline = time.monotonic() + 3.0
             hb = stack.heartbeat()
+            while (hb is None or armed(hb)) and time.monotonic() < deadline:
+                time.sleep(0.1)
+                hb = stack.heartbeat()
             if hb is None or armed(hb):
                 verdicts["kill"] = (False, kill[1] + "; but the companion is still armed")
         verdicts["_exit"] = (r.returncode == 0, f"driver exit {r.returncode}: {r.stderr[-500:]}")

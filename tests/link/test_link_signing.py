@@ -88,7 +88,7 @@ def test_user_key_is_created_on_first_use_private_and_kept(tmp_path, monkeypatch
 
 
 def test_a_key_file_that_is_a_folder_or_unreadable_is_a_config_error(tmp_path):
-    with pytest.raises(ConfigError, match="cannot read"):
+    with pytest.raises(ConfigError, match="is a directory"):
         load_key_file(tmp_path)
     with pytest.raises(ConfigError, match="cannot create"):
         load_key_file(tmp_path / "no-such-folder" / "k.key")

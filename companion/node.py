@@ -378,10 +378,15 @@ class CompanionNode:
     def _sensor_frame(self, msg) -> None:
         self.finish_frame()  # an earlier frame of the same read
         started = time.perf_counter()
+        try:
+            imu, baro = wire.decode_highres_imu(msg)
+        except wire.Refused as exc:  # before its time is judged: it must not set the clock
+            self._refuse_vehicle(f"Sensor frame refused: {exc}")
+            return
         if not self._judge_time(msg):
             return
         self._last_usec = msg.time_usec
-        frame = self._frame(msg)
+        frame = self._frame(imu, baro)
         t = frame.t
         self._plant_t, self._plant_wall = t, self.wall()
         # when the frame was there to read: the wall time after the work of reading it (and
@@ -409,9 +414,8 @@ class CompanionNode:
             self.ground.telemetry(self.stats.frames, out, compute[-1] if compute else 0.0,
                                   self._battery_v)
 
-    def _frame(self, msg) -> SensorFrame:
+    def _frame(self, imu, baro) -> SensorFrame:
         """The sensor frame an IMU closes: the IMU and what else arrived since the last one."""
-        imu, baro = wire.decode_highres_imu(msg)
         latest = self._latest
         rpm = tuple(latest["rpm"]) if latest.pop("rpm_new", False) else None
         frame = SensorFrame(imu.t, imu, latest.pop("attitude", None), baro,

@@ -33,7 +33,8 @@ from mavhil.measurements import (AttitudeSample, BaroSample, BatterySample, GpsS
                                  ImuSample, RangeSample)
 
 __all__ = [
-    "Home", "usec", "imu_fields", "highres_imu", "decode_highres_imu", "attitude_quaternion",
+    "Home", "usec", "imu_fields", "highres_imu", "decode_highres_imu", "IMU_GYRO_MAX",
+    "IMU_ACCEL_MAX", "IMU_MAG_MAX_GAUSS", "attitude_quaternion",
     "decode_attitude_quaternion", "distance_sensor", "decode_distance_sensor", "gps_raw_int",
     "decode_gps_raw_int", "battery_status", "decode_battery_status", "raw_rpm", "decode_raw_rpm",
     "ActuatorSetpoint", "actuator_controls", "decode_actuator_controls", "AttitudeCommand",
@@ -148,12 +149,25 @@ def highres_imu(mav: M.MAVLink, imu: ImuSample, baro: BaroSample | None = None):
 BARO_RANGE_PA = (1e3, 1.2e5)  # a static pressure a vehicle can read: 10 hPa (31 km) .. 1200 hPa
 
 
+#: what an IMU can read, each axis: twice the 2000 °/s and 16 g of the widest MEMS ranges
+#: (a plant's saturation, sitl/sensors/config.py, is within them), and 16 gauss of field
+IMU_GYRO_MAX, IMU_ACCEL_MAX, IMU_MAG_MAX_GAUSS = 70.0, 320.0, 16.0  # rad/s, m/s², gauss
+
+
 def decode_highres_imu(msg) -> tuple[ImuSample, BaroSample | None]:
-    """The IMU (its values as sent: the estimators judge them) and the barometer when its
-    bit is set and its pressure is one a vehicle can read (BARO_RANGE_PA, finite)."""
+    """The IMU and the barometer when its bit is set and its pressure is one a vehicle can read
+    (BARO_RANGE_PA, finite). Refused unless gyro, accelerometer and magnetometer are finite and
+    within what an IMU can read (IMU_*_MAX): a frame that could not be a sensor's must not be
+    flown, nor have its time taken as the vehicle's clock."""
+    gyro, accel = (msg.xgyro, msg.ygyro, msg.zgyro), (msg.xacc, msg.yacc, msg.zacc)
+    mag = (msg.xmag, msg.ymag, msg.zmag)
+    for values, limit, what in ((gyro, IMU_GYRO_MAX, "gyro"), (accel, IMU_ACCEL_MAX, "accel"),
+                                (mag, IMU_MAG_MAX_GAUSS, "magnetometer")):
+        finite(values, what)
+        if any(abs(v) > limit for v in values):
+            raise Refused(f"{what} beyond an IMU's range")
     t = msg.time_usec * 1e-6
-    imu = ImuSample(t, (msg.xgyro, msg.ygyro, msg.zgyro), (msg.xacc, msg.yacc, msg.zacc),
-                    (msg.xmag * GAUSS, msg.ymag * GAUSS, msg.zmag * GAUSS), msg.temperature)
+    imu = ImuSample(t, gyro, accel, tuple(m * GAUSS for m in mag), msg.temperature)
     baro = None
     pa = msg.abs_pressure * HPA
     if msg.fields_updated & (1 << 9) and BARO_RANGE_PA[0] <= pa <= BARO_RANGE_PA[1]:

@@ -119,13 +119,66 @@ def _companion_tame(msg, now: float) -> bool:
     return valid and now - 1.0 <= t <= now + 1.0
 
 
+_SENSOR_TIME = {"HIGHRES_IMU": ("time_usec", 1e-6), "ATTITUDE_QUATERNION": ("time_boot_ms", 1e-3),
+                "DISTANCE_SENSOR": ("time_boot_ms", 1e-3), "GPS_RAW_INT": ("time_usec", 1e-6)}
+
+
+def _within(limit: float, *values) -> bool:
+    return _finite(*values) and all(abs(v) <= limit for v in values)
+
+
+def _vehicle_reading_plausible(msg) -> bool | None:
+    """Whether a sensor message reads what a working sensor could (None: not a sensor's)."""
+    kind = msg.get_type()
+    if kind == "HIGHRES_IMU":
+        try:
+            wire.decode_highres_imu(msg)
+        except wire.Refused:
+            return False
+        return True
+    if kind == "ATTITUDE_QUATERNION":
+        try:
+            wire.decode_attitude_quaternion(msg)
+        except wire.Refused:
+            return False
+        return _within(wire.IMU_GYRO_MAX, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+    if kind == "DISTANCE_SENSOR":
+        return wire.decode_distance_sensor(msg).valid
+    if kind == "GPS_RAW_INT":  # a fix within a kilometre of home: a flight, not a fault
+        p = wire.decode_gps_raw_int(msg, wire.Home()).p_w
+        return msg.fix_type >= M.GPS_FIX_TYPE_3D_FIX and _within(1000.0, *p)
+    return None
+
+
+def _vehicle_tame(msg, now: float) -> bool:
+    """What a plant may send to fly the vehicle: a sensor reading a working sensor could give,
+    stamped within a second of now (the estimators take those as the truth: a lying sensor
+    is a flight, which estimation must ride out, not a fault a decoder can refuse); a pack
+    voltage, a rotor speed or a loop latency a vehicle could report."""
+    kind = msg.get_type()
+    if kind in _SENSOR_TIME:
+        name, scale = _SENSOR_TIME[kind]
+        return (bool(_vehicle_reading_plausible(msg))
+                and now - 1.0 <= getattr(msg, name) * scale <= now + 1.0)
+    if kind == "BATTERY_STATUS":
+        try:
+            return 1.0 <= wire.decode_battery_status(msg, now).voltage <= 60.0
+        except wire.Refused:
+            return False
+    if kind == "RAW_RPM":
+        return _finite(msg.frequency) and 0.0 <= msg.frequency <= 30_000.0
+    if kind == "NAMED_VALUE_FLOAT":
+        return _finite(msg.value) and 0.0 <= msg.value <= 1000.0
+    return False
+
+
 PROFILES: dict[str, Profile] = {
     "companion_vehicle": Profile(
         "companion_vehicle", (1, 1), (1, 191),
         ("HIGHRES_IMU", "ATTITUDE_QUATERNION", "DISTANCE_SENSOR", "GPS_RAW_INT",
          "BATTERY_STATUS", "RAW_RPM", "NAMED_VALUE_FLOAT", "STATUSTEXT", "RADIO_STATUS",
          "HEARTBEAT", "TIMESYNC", "HIL_SENSOR", "HIL_STATE_QUATERNION", "SYSTEM_TIME"),
-        names=(b"loop_ms",)),
+        _vehicle_tame, names=(b"loop_ms",)),
     "companion_gcs": Profile(
         "companion_gcs", (255, 190), (1, 1),
         ("HEARTBEAT", "MANUAL_CONTROL", "COMMAND_LONG", "COMMAND_INT", "PARAM_REQUEST_LIST",

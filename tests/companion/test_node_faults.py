@@ -57,6 +57,26 @@ def test_one_frame_stamped_far_ahead_is_refused_not_adopted(hover, ahead):
     assert any("Sensor frame refused" in t for t in rig.texts(mark))
 
 
+def bad_imu(rig, time_usec: int, gyro_x: float, acc_z: float = -9.81):
+    return rig.plant_link.mav.highres_imu_encode(time_usec, 0, 0, acc_z, gyro_x, 0, 0, 0.2, 0,
+                                                 0.4, 1013.0, 0, 0, 20.0, 0b111111111)
+
+
+@pytest.mark.parametrize("gyro_x, acc_z", [(math.nan, -9.81), (1e5, -9.81), (0.0, -math.inf),
+                                           (0.0, 1e9)])
+def test_a_frame_no_imu_could_read_is_refused_before_its_time_is_taken(hover, gyro_x, acc_z):
+    """Stamped a few ms ahead of the plant's clock, a garbage IMU taken as the clock made the
+    real frames after it stale (dropped, unanswered) and was flown into the estimators."""
+    rig = hover
+    mark, frames = len(rig.gcs_msgs), rig.node.stats.frames
+    rig.inject(bad_imu(rig, int(rig.ep.t * 1e6) + 15_000, gyro_x, acc_z))
+    assert rig.node.stats.frames == frames  # not flown
+    holds(rig)
+    assert rig.node.stats.stale_frames == 0  # and the real frames were not made stale
+    assert any(t.startswith("Sensor frame refused: ") and ("not finite" in t or "beyond" in t)
+               for t in rig.texts(mark))
+
+
 @pytest.mark.parametrize("t0_us", [4_294_900_000,  # 71.58 min: uint32 µs wraps
                                    1_766_000_000 * 10**6])  # UNIX time, as many stamp it
 def test_a_vehicle_clock_past_the_uint32_range_is_flown_and_its_telemetry_encodes(t0_us):

@@ -160,12 +160,9 @@ class PlantEndpoint:
             self._deliver_down(plant.t)
             due = up.next_due()
             if due is not None and due <= plant.t + 1e-9:
-                new_frame = False
-                for data in up.receive(plant.t):
-                    d = Delivery(plant.t, data, self._anchor(data))
-                    out.append(d)
-                    new_frame = new_frame or d.frame_usec is not None
-                if stop_at_frame and new_frame:
+                delivered = self.deliver_up(plant.t)
+                out += delivered
+                if stop_at_frame and any(d.frame_usec is not None for d in delivered):
                     break
             if plant.t >= t_end - 1e-9:
                 break
@@ -270,6 +267,12 @@ class PlantEndpoint:
         """The bytes ``msg`` takes on the link (packed on a scratch MAVLink; signed: + 13)."""
         signed = self.codec.signing is not None and self.codec.signing.sign_outgoing
         return len(msg.pack(self._sizer)) + (M.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0)
+
+    def deliver_up(self, now: float) -> list[Delivery]:
+        """What the up channel delivers by plant time ``now``, each with the frame it anchors:
+        every delivery goes through here, so the table of frames sent keeps step (real time
+        too: it took the channel's bytes directly, and the table grew by a frame a frame)."""
+        return [Delivery(now, data, self._anchor(data)) for data in self.radio.up.receive(now)]
 
     def _anchor(self, data: bytes) -> int | None:
         usec = self._frame_usec.pop(data, None)

@@ -129,13 +129,12 @@ class SitlServer:
         period = ep.frame_period
         self._t0_wall = t0_wall = time.monotonic() - ep.t / self.speed
         k = round(ep.t / period)
-        up = ep.radio.up
         while not self._done():
             t_frame = k * period
             while True:  # between frames: deliver up-link bytes, read the companion
                 plant_now = (time.monotonic() - t0_wall) * self.speed
-                for data in up.receive(plant_now):
-                    self.link.send_bytes(data)
+                for d in ep.deliver_up(plant_now):
+                    self.link.send_bytes(d.data)
                     self._answer_until = time.monotonic() + ANSWER_SPINS * self.spin_s
                 if plant_now >= t_frame:
                     break

@@ -241,3 +241,27 @@ def test_realtime_waits_poll_around_a_delivery_and_for_its_answer():
     assert server._spin_window(0.5) == (pytest.approx(50.499), pytest.approx(50.501))
     server.spin_s = 0.0
     assert server._spin_window(0.5) == (None, None)
+
+
+def test_realtime_keeps_the_table_of_frames_sent_bounded():
+    """The up link's deliveries in real time go through the endpoint's frame table as in
+    lockstep (PlantEndpoint.deliver_up): before, real time took the channel's bytes directly,
+    the table kept every frame sent (+0.9 MB a minute in the soak) and no frame was ever
+    anchored. 10 s of plant time at 20× real time, the frames sent to a socket nobody reads."""
+    import socket
+
+    from mavhil.link import open_link
+    from sitl.server import SitlServer
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    link = open_link(f"udpout:127.0.0.1:{sink.getsockname()[1]}", source_system=1,
+                     source_component=1)
+    try:
+        ep = pure_endpoint(altitude=10.0)
+        SitlServer(ep, link, clock="realtime", speed=20.0, duration_s=10.0).run()
+        assert ep.stats.frames >= 450
+        assert len(ep._frame_usec) <= 65
+        assert ep._seen_usec >= int(9.0e6)  # the newest frames delivered were anchored
+    finally:
+        link.close()
+        sink.close()

@@ -50,7 +50,8 @@ class ModeConfig:
     gcs_timeout_s: float = field(default=5.0, metadata={"lo": 2.0, "hi": 60.0})
     gcs_land_after_s: float = field(default=10.0, metadata={"lo": 0.0, "hi": 600.0})
     stick_timeout_s: float = field(default=0.5, metadata={"lo": 0.1, "hi": 10.0})
-    vehicle_timeout_s: float = field(default=0.5, metadata={"lo": 0.1, "hi": 5.0})
+    # 20 frames of a 50 Hz link: a plant that died is reported within half a second
+    vehicle_timeout_s: float = field(default=0.4, metadata={"lo": 0.1, "hi": 5.0})
     # V, refuse to arm below this (3S: 3.5 V/cell)
     battery_min_v: float = field(default=10.5, metadata={"lo": 0.0, "hi": 60.0})
     # V, land below this (3S: 3.3 V/cell)

@@ -2,7 +2,7 @@
 modes.py, sitl/endpoint.py), over loopback UDP in lockstep:
 
 - the vehicle link (the radio), both directions dead over [2.0, 3.5) s: the companion, with no
-  sensor frame for ``vehicle_timeout_s`` (0.5 s), reports "Vehicle link lost" and stops
+  sensor frame for ``vehicle_timeout_s`` (0.4 s), reports "Vehicle link lost" and stops
   commanding; the plant, with no setpoint for ``command_timeout_s`` (0.5 s), levels and holds
   its height by itself (``--on-command-loss land``) or cuts the motors (``cut``); when the link
   is back, the companion says so and commands again, and the plant's motors are live;
@@ -17,12 +17,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from companion.modes import Mode
+from companion.modes import Mode, ModeConfig
 from mavhil.contract import CUSTOM_MODE
 from testbed.run import run_scenario
 from testbed.score import score
 
 T0, T1 = 2.0, 3.5
+VEHICLE_TIMEOUT_S = ModeConfig().vehicle_timeout_s
 
 
 def _first(texts, start: str):
@@ -38,8 +39,9 @@ def test_vehicle_link_outage_triggers_both_failsafes(hover, vehicle_outage, on_l
     assert up.dropped == 75 and down.dropped > 0  # 1.5 s of 50 Hz frames, every one lost
     texts = result.log.texts
     lost, back = _first(texts, "Vehicle link lost"), _first(texts, "Vehicle link back")
-    # the last frame before the outage was sampled at 1.98 s: lost once 0.5 s have passed
-    assert lost is not None and 1.98 + 0.5 <= lost <= 1.98 + 0.5 + 0.04 + 1e-9
+    # the last frame before the outage was sampled at 1.98 s: lost once the timeout has passed
+    assert lost is not None and 1.98 + VEHICLE_TIMEOUT_S <= lost <= 1.98 + VEHICLE_TIMEOUT_S \
+        + 0.04 + 1e-9
     assert back is not None and T1 <= back <= T1 + 0.1
     assert result.motor_cuts == 1
     t = np.asarray(result.log.t)

@@ -1,7 +1,7 @@
 """Soak: plant and companion in real time for ``--minutes``, holding altitude, watched.
 
 The plant (``mavhil sitl --clock realtime``) and the companion run as processes on 127.0.0.1
-(testbed/live.py), a ground station sending HEARTBEAT at 1 Hz and centred MANUAL_CONTROL at
+(testbed/live.py), the plant sending to the companion directly (no man in the middle), a ground station sending HEARTBEAT at 1 Hz and centred MANUAL_CONTROL at
 25 Hz (z = 500: hold). The vehicle takes off to ``--altitude`` and holds in ALT_HOLD; after
 ``--settle-s`` the watch begins. Every second each process's resident memory and CPU time are
 read from /proc; every truth sample (the plant's own state, not the companion's estimate) is
@@ -12,11 +12,16 @@ Keys (the last line with ``--json``):
 - ``rss_growth_mb``: the worst process's resident memory at the end minus at the start of the
   watch (``rss_mb`` has each process's start and end);
 - ``cpu_pct``: per process, CPU time over wall time (100 = one core);
-- ``frames_lost``: radio frames the companion never answered, from the gaps in the frame times
-  its setpoints carry (a frame is 20 ms);
+- ``frames_lost``: sensor frames the plant sent during the watch that no setpoint answered,
+  from the plant's own tlog (both directions, as they passed; read at the end);
 - ``failsafe_trips``: failsafe STATUSTEXTs (link lost, landing) and any time the vehicle left
   ALT_HOLD or disarmed;
 - ``max_altitude_error_m``: the largest |altitude − hold| of the truth during the watch.
+
+The pack: a hover drains the airframe's own in about nine minutes (quad-1250's 2200 mAh), and
+its failsafe then lands, as it should; a soak is not a battery test, so both programs fly a
+copy of the airframe whose pack holds ``--minutes`` / 4 times as much (at least its own), the
+same mass (``soak-airframe.toml`` in the work folder).
 
 The run passes when no failsafe tripped, the altitude stayed within 0.2 m and every process
 grew at most 5 MB (issue 14); the exit status says so.
@@ -28,9 +33,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import tempfile
 import time
+from importlib import resources
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -39,7 +46,7 @@ from mavhil.contract import CUSTOM_MODE, Mode  # noqa: E402
 from testbed.live import Live  # noqa: E402
 
 PROCESSES = ("sitl", "companion")
-FRAME_US = 20_000
+ANSWER_WINDOW_S = 1.0  # a frame sent this close to the end may be answered after it
 FAILSAFE_TEXTS = ("link lost", "still lost", "landing", "Battery")
 ALTITUDE_BAND_M = 0.2
 RSS_GROWTH_MB = 5.0
@@ -51,11 +58,9 @@ class Watch:
     def __init__(self, live: Live, hold_m: float):
         self.live, self.hold_m = live, hold_m
         self.start = time.monotonic()
-        self._seen = {"samples": self.start, "setpoints": self.start, "heartbeats": self.start,
-                      "texts": self.start}
-        self._last_usec: int | None = None
+        self._seen = {"samples": self.start, "heartbeats": self.start, "texts": self.start}
         self.max_error = 0.0
-        self.frames_lost = 0
+        self.frames_lost: int | None = None  # read from the plant's tlog at the end
         self.trips: list[str] = []
         self._was_holding = True
         self.cpu0 = {p: live.cpu_seconds(p) for p in PROCESSES}
@@ -74,10 +79,6 @@ class Watch:
         live = self.live
         for s in self._new("samples", live.samples):
             self.max_error = max(self.max_error, abs(s.altitude - self.hold_m))
-        for _, usec, _ in self._new("setpoints", live.setpoints):
-            if self._last_usec is not None and usec > self._last_usec:
-                self.frames_lost += max(0, round((usec - self._last_usec) / FRAME_US) - 1)
-            self._last_usec = usec
         for wall, armed, mode in self._new("heartbeats", live.heartbeats):
             holding = armed and mode == CUSTOM_MODE[Mode.ALT_HOLD]
             if self._was_holding and not holding:
@@ -105,15 +106,32 @@ class Watch:
         }
 
 
+def soak_airframe(work: Path, airframe: str, minutes: float) -> Path:
+    """A copy of ``airframe`` (a bundled name or a TOML file) whose pack holds ``minutes`` / 4
+    times its capacity, at least its own (the module docstring)."""
+    source = Path(airframe) if airframe.endswith(".toml") else \
+        resources.files("mavhil") / "airframes" / f"{airframe}.toml"
+    text = source.read_text()
+    scale = max(1.0, minutes / 4.0)
+    text, n = re.subn(r"(?m)^(capacity_mah\s*=\s*)([0-9.]+)",
+                      lambda m: f"{m[1]}{float(m[2]) * scale:.0f}", text)
+    if n != 1:
+        raise SystemExit(f"{source}: no single capacity_mah to scale")
+    work.mkdir(parents=True, exist_ok=True)
+    path = work / "soak-airframe.toml"
+    path.write_text(text)
+    return path
+
+
 def passed(r: dict) -> bool:
     return (r["failsafe_trips"] == 0 and r["max_altitude_error_m"] <= ALTITUDE_BAND_M
             and r["rss_growth_mb"] <= RSS_GROWTH_MB)
 
 
-def soak(work: Path, minutes: float, hold_m: float, settle_s: float, airframe: str | None,
+def soak(work: Path, minutes: float, hold_m: float, settle_s: float, airframe: str,
          progress) -> dict:
-    extra = ("--airframe", airframe) if airframe else ()
-    with Live(work, sticks_hz=25.0, companion_args=extra, sitl_args=extra) as live:
+    extra = ("--airframe", str(soak_airframe(work, airframe, minutes)))
+    with Live(work, mitm=False, sticks_hz=25.0, companion_args=extra, sitl_args=extra) as live:
         live.take_off(hold_m)
         time.sleep(settle_s)
         watch = Watch(live, hold_m)
@@ -130,7 +148,24 @@ def soak(work: Path, minutes: float, hold_m: float, settle_s: float, airframe: s
                 next_report += 60.0
                 progress(watch.result())
         watch.poll()
+        epoch = time.time() - time.monotonic()  # the tlog's times are the wall clock's
+        watch.frames_lost = unanswered(work / "sitl.tlog", watch.start + epoch,
+                                       time.monotonic() + epoch - ANSWER_WINDOW_S)
         return watch.result()
+
+
+def unanswered(tlog: Path, start: float, end: float) -> int:
+    """Frames (HIGHRES_IMU) the plant sent between epoch times ``start`` and ``end`` that no
+    HIL_ACTUATOR_CONTROLS in its tlog answered (by the frame's time_usec)."""
+    from pymavlink import mavutil
+    log = mavutil.mavlink_connection(str(tlog), dialect="development")
+    sent, answered = set(), set()
+    while (msg := log.recv_match(type=["HIGHRES_IMU", "HIL_ACTUATOR_CONTROLS"])) is not None:
+        if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
+            answered.add(msg.time_usec)
+        elif start <= msg._timestamp <= end:
+            sent.add(msg.time_usec)
+    return len(sent - answered)
 
 
 def main() -> int:
@@ -139,14 +174,15 @@ def main() -> int:
     ap.add_argument("--altitude", type=float, default=1.5, help="hold altitude, m")
     ap.add_argument("--settle-s", type=float, default=5.0,
                     help="s after the take-off before the watch begins")
-    ap.add_argument("--airframe", help="both programs' airframe (default: theirs)")
+    ap.add_argument("--airframe", default="quad-1250",
+                    help="both programs' airframe, a bundled name or a TOML file")
     ap.add_argument("--keep", metavar="DIR", help="keep the processes' logs and tlogs here")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
     def progress(r: dict) -> None:
         print(f"{r['minutes']:6.1f} min  rss {r['rss_mb']}  cpu {r['cpu_pct']}  "
-              f"lost {r['frames_lost']}  trips {r['failsafe_trips']}  "
+              f"trips {r['failsafe_trips']}  "
               f"max |dz| {r['max_altitude_error_m']:.3f} m", flush=True)
 
     with tempfile.TemporaryDirectory(prefix="mavhil-soak-") as tmp:

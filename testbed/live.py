@@ -323,13 +323,14 @@ class Live:
             time.sleep(poll)
 
     def hovering(self, altitude: float, band: float = 0.3, tilt: float = 5.0) -> bool:
-        """Armed in ALT_HOLD at ``altitude`` ± ``band``, level, setpoints in the last 0.1 s."""
+        """Armed in ALT_HOLD at ``altitude`` ± ``band``, level; with the man in the middle, a
+        setpoint in the last 0.1 s."""
         s = self.truth()
         now = time.monotonic()
+        commanded = not self.mitm or (bool(self.setpoints) and now - self.setpoints[-1][0] < 0.1)
         return (s is not None and now - s.wall < 0.1 and self.armed()
                 and self.mode() == CUSTOM_MODE[Mode.ALT_HOLD]
-                and abs(s.altitude - altitude) < band and s.tilt < tilt
-                and bool(self.setpoints) and now - self.setpoints[-1][0] < 0.1)
+                and abs(s.altitude - altitude) < band and s.tilt < tilt and commanded)
 
     # ------------------------------------------------------------ commanding
 

@@ -22,8 +22,9 @@ Failsafes, each a STATUSTEXT and a mode change:
   (MANUAL_CONTROL that was flowing stops for ``stick_timeout_s``) is not this failsafe: the
   GCS side centres the sticks (companion/ground/side.py);
 - vehicle link lost (no sensor frame for ``vehicle_timeout_s``): stop commanding, report;
-- battery below ``battery_land_v`` (after its filter): LAND.
-Emergency stop (force disarm) goes to DISARMED at once, from any state.
+- battery below ``battery_land_v`` for ``battery_low_s`` without a break: LAND.
+Emergency stop (force disarm) goes to DISARMED at once, from any state, and is remembered
+(``emergency_stopped``) until the next arming.
 """
 
 from __future__ import annotations
@@ -43,13 +44,22 @@ TAKEOFF_MARGIN = 0.1  # m below the take-off altitude where TAKEOFF hands over t
 
 @dataclass(frozen=True)
 class ModeConfig:
+    # ranges (companion/params.py): the GCS timeout at least 2 heartbeats (1 Hz); the vehicle's
+    # at least 5 sensor frames of a 50 Hz link, at most 5 s blind; a voltage 0 (never) to a
+    # 14S pack's 58.8 V full; the arming throttle above 0, or arming could never happen
     gcs_timeout_s: float = field(default=5.0, metadata={"lo": 2.0, "hi": 60.0})
-    gcs_land_after_s: float = 10.0
+    gcs_land_after_s: float = field(default=10.0, metadata={"lo": 0.0, "hi": 600.0})
     stick_timeout_s: float = field(default=0.5, metadata={"lo": 0.1, "hi": 10.0})
-    vehicle_timeout_s: float = 0.5
-    battery_min_v: float = 10.5  # refuse to arm below this (3S: 3.5 V/cell)
-    battery_land_v: float = 9.9  # land below this (3S: 3.3 V/cell)
-    throttle_low: float = 0.15  # pilot z (0..1) must be below this to arm
+    # 20 frames of a 50 Hz link: a plant that died is reported within half a second
+    vehicle_timeout_s: float = field(default=0.4, metadata={"lo": 0.1, "hi": 5.0})
+    # V, refuse to arm below this (3S: 3.5 V/cell)
+    battery_min_v: float = field(default=10.5, metadata={"lo": 0.0, "hi": 60.0})
+    # V, land below this (3S: 3.3 V/cell)
+    battery_land_v: float = field(default=9.9, metadata={"lo": 0.0, "hi": 60.0})
+    # s below battery_land_v before the landing (a sag under a climb is not a flat pack)
+    battery_low_s: float = field(default=5.0, metadata={"lo": 0.5, "hi": 60.0})
+    # pilot z (0..1) must be below this to arm
+    throttle_low: float = field(default=0.15, metadata={"lo": 0.01, "hi": 0.5})
     require_estimator: bool = True
 
 
@@ -86,7 +96,9 @@ class Supervisor:
     gcs_failsafe: bool = False
     vehicle_failsafe: bool = False
     battery_failsafe: bool = False
+    emergency_stopped: bool = False  # motors cut by a forced disarm, until the next arming
     _gcs_lost_at: float | None = None
+    _battery_low_at: float | None = None  # since when the battery reads below battery_land_v
     notices: list[Notice] = field(default_factory=list)
 
     @property
@@ -112,15 +124,17 @@ class Supervisor:
         """Arm into ``armed_mode`` if every check passes; the reason when it does not."""
         if self.armed:
             return True, "already armed"
-        reason = self._arming_refusal(status)
+        reason = self.arming_refusal(status)
         if reason:
             self._say(WARNING, f"Arming refused: {reason}")
             return False, reason
         self.mode = self.armed_mode
+        self.emergency_stopped = False
         self._say(INFO, f"Armed in {self.mode.name}")
         return True, "armed"
 
-    def _arming_refusal(self, s: VehicleStatus) -> str:
+    def arming_refusal(self, s: VehicleStatus) -> str:
+        """Why arming into ``armed_mode`` would be refused now; "" when it would pass."""
         c = self.config
         if c.require_estimator and not s.estimator_converged:
             return "estimator not converged"
@@ -144,6 +158,7 @@ class Supervisor:
             self._say(WARNING, "Disarm refused: in the air (use kill)")
             return False, "in the air"
         self.mode = Mode.DISARMED
+        self.emergency_stopped = force and why is None
         text = why or ("EMERGENCY STOP: motors cut" if force else "Disarmed")
         self._say(CRITICAL if force else INFO, text)
         self._clear_failsafes()
@@ -187,8 +202,7 @@ class Supervisor:
         if not self.armed:
             return self.mode
         self._gcs_check(s)
-        if (s.battery_v is not None and s.battery_v < c.battery_land_v
-                and not self.battery_failsafe):
+        if self._battery_low_for(s) >= c.battery_low_s and not self.battery_failsafe:
             self.battery_failsafe = True
             self.mode = Mode.LAND
             self._say(CRITICAL, f"Battery {s.battery_v:.1f} V: landing")
@@ -197,6 +211,16 @@ class Supervisor:
             self._say(INFO, "Landed: disarmed")
             self._clear_failsafes()
         return self.mode
+
+    def _battery_low_for(self, s: VehicleStatus) -> float:
+        """How long (s) the battery has read below ``battery_land_v`` without a break: one
+        low report (a sag under a burst of thrust, a corrupt packet) does not land."""
+        if s.battery_v is None or s.battery_v >= self.config.battery_land_v:
+            self._battery_low_at = None
+            return 0.0
+        if self._battery_low_at is None:
+            self._battery_low_at = s.now
+        return s.now - self._battery_low_at
 
     def _gcs_check(self, s: VehicleStatus) -> None:
         c = self.config

@@ -14,6 +14,12 @@ and up to its setpoint.
 GCS link: companion/ground/; one `Link`, or a `LinkGroup` of several (``--gcs`` repeated):
 every ground station gets the telemetry, and the commands of any are obeyed.
 
+What the links refuse (a signed link's unsigned, replayed or forged packets, MAVLink 1 frames:
+mavhil/link/signing.py) is counted in each link's statistics and said on the GCS links in a
+STATUSTEXT, rate-limited (mavhil/link/rejections.py: "gcs: unsigned COMMAND_LONG refused");
+``rejections.summary()`` is the exit summary's line, :meth:`link_signing` what the console is
+told of each side's signing.
+
 The node moves bytes and keeps time: modes, arming and failsafes are the supervisor's
 (companion/modes.py), the per-frame work the stack's (companion/flight.py,
 companion/trirotor.py), the parameters those two declare (companion/params.py).
@@ -29,27 +35,36 @@ to wake for a datagram).
 
 from __future__ import annotations
 
+import logging
 import math
+import sys
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 from companion.flight import PilotCommand
 from companion.ground import GcsSide
 from companion.latency import LinkLatency
-from companion.vehicle_time import AHEAD, NEW, STALE, VehicleTime
+from companion.vehicle_time import AHEAD, BACK, NEW, STALE, VehicleTime
 from companion.modes import Mode, Supervisor, VehicleStatus
+from companion.param_file import ParamFile
 from companion.params import stack_params
 from mavhil import wire
-from mavhil.contract import AUTOPILOT_COMPID, LOOP_MS, VEHICLE_SYSID
-from mavhil.link import Link
+from mavhil.contract import AUTOPILOT_COMPID, LOOP_MS, MODE_NUMBERINGS, UNSIGNED, VEHICLE_SYSID
+from mavhil.link import Link, Rejections
 from mavhil.link.wait import wait_readable
-from mavhil.measurements import SensorFrame
+from mavhil.measurements import BaroSample, BatterySample, GpsSample, RangeSample, SensorFrame
 from mavhil.refusals import Refusals
+from mavhil.window import window
 
 __all__ = ["CompanionNode", "NodeStats"]
 
+log = logging.getLogger(__name__)
 OUTPUTS = ("motors", "attitude")
 VEHICLE = (VEHICLE_SYSID, AUTOPILOT_COMPID)  # who speaks on the vehicle link
+OVERSPEED = 1.5  # × the motor's top speed: an ESC report above it is not a rotor's
+BATTERY_STALE_S = 3.0  # s without a battery report (sent at 2 Hz): the reading is lost
+INT32_MAX = 2**31 - 1  # NAMED_VALUE_INT's value
 
 
 @dataclass
@@ -57,8 +72,8 @@ class NodeStats:
     frames: int = 0
     setpoints: int = 0
     stale_frames: int = 0
-    compute_us: list[float] = field(default_factory=list)  # µs, a frame's work
-    answer_us: list[float] = field(default_factory=list)  # µs, of which before its setpoint
+    compute_us: deque = field(default_factory=window)  # µs, a frame's work (window.py)
+    answer_us: deque = field(default_factory=window)  # µs, of which before its setpoint
     refused_gcs: int = 0
     not_for_us: int = 0  # GCS messages for another system; vehicle messages from another
 
@@ -72,9 +87,12 @@ class NodeStats:
 class CompanionNode:
     def __init__(self, vehicle: Link, gcs: Link | None, stack, supervisor: Supervisor | None = None,
                  *, output: str = "motors", params_path: str | None = None, wall=time.monotonic,
-                 spin_s: float = 0.0):
+                 spin_s: float = 0.0, mode_numbers: str = "arducopter"):
         if output not in OUTPUTS:
             raise ValueError(f"output must be motors or attitude, got {output!r}")
+        if mode_numbers not in MODE_NUMBERINGS:
+            raise ValueError(f"mode_numbers must be one of {MODE_NUMBERINGS}, got {mode_numbers!r}")
+        self.mode_numbers = mode_numbers  # the custom_mode numbers the GCS links speak
         self.vehicle, self.gcs, self.stack = vehicle, gcs, stack
         self.supervisor = supervisor or Supervisor()
         self.output = output
@@ -86,29 +104,74 @@ class CompanionNode:
         self.params.add_dataclass(self.latency.param_prefix, lambda: self.latency.config,
                                   self.latency.configure)
         self.params_path = params_path
-        if params_path:
-            self.params.load(params_path)
+        # a bad file is reported and the last good one loaded (companion/param_file.py)
+        self.param_file = ParamFile(params_path) if params_path else None
+        problems = self.param_file.load(self.params) if self.param_file else []
         self.ground = GcsSide(gcs, self) if gcs is not None else None
+        self._report_param_file(problems)
         self.last_output = None  # the stack's FrameOutput of the newest frame
-        self._latest: dict[str, object] = {}
+        self._latest: dict[str, object] = {}  # what arrived since the last frame
+        self._newest: dict[str, object] = {}  # the newest of each kind, in whichever frame
+        self._frame_in: SensorFrame | None = None
         self.vehicle_time = VehicleTime()  # is a frame's sample time plausible?
         self.refused = Refusals()  # vehicle inputs refused, by reason
+        self.rejections = Rejections([(name, link.stats) for name, link in self.links()])
         self._last_usec = -1
         self._takeovers = 0  # the vehicle link's peer takeovers seen
         self._plant_t = 0.0
         self._plant_wall = wall()
         self._last_sensor: float | None = None
         self._battery_v: float | None = None
+        self._battery_at: float | None = None  # wall time of the newest battery report
         self._last_frame_t: float | None = None
         self._frame_interval: float | None = None  # s, between the last two sensor frames
         self._frame_wall = 0.0  # wall time the last sensor frame was found readable
         self._woke: float | None = None  # wall time poll's wait returned (during service)
         self._unfinished_us: float | None = None  # µs of a frame whose finish_frame is due
 
+    def links(self) -> list[tuple[str, Link]]:
+        """The links by name: "vehicle", then "gcs", "gcs2" … (those there are)."""
+        out = [("vehicle", self.vehicle)] if self.vehicle is not None else []
+        gcs = () if self.gcs is None else getattr(self.gcs, "links", (self.gcs,))
+        out += [("gcs" if k == 1 else f"gcs{k}", link) for k, link in enumerate(gcs, start=1)]
+        return out
+
+    def link_signing(self) -> tuple[int, int]:
+        """(vehicle, GCS) signing, as the console is told (mavhil/contract.py
+        ``SIGNING_VEHICLE``): −1 unsigned, else the packets its signing refused so far (over
+        every GCS link)."""
+        vehicle = [link for name, link in self.links() if name == "vehicle"]
+        gcs = [link for name, link in self.links() if name != "vehicle"]
+        return _signing_state(vehicle), _signing_state(gcs)
+
     @property
     def pilot(self):
         """The pilot's newest MANUAL_CONTROL (scaled), as the GCS side holds it."""
         return self.ground.pilot
+
+    # the vehicle's newest reports, read by the GCS side's telemetry (each sample's ``t`` says
+    # how old it is); None before the first
+
+    @property
+    def frame(self) -> SensorFrame | None:
+        """The newest sensor frame (its IMU, and what else came with it)."""
+        return self._frame_in
+
+    @property
+    def gps(self) -> GpsSample | None:
+        return self._newest.get("gps")
+
+    @property
+    def battery(self) -> BatterySample | None:
+        return self._newest.get("battery")
+
+    @property
+    def baro(self) -> BaroSample | None:
+        return self._newest.get("baro")
+
+    @property
+    def rangefinder(self) -> RangeSample | None:
+        return self._newest.get("range")
 
     # ------------------------------------------------------------ clock
 
@@ -191,9 +254,16 @@ class CompanionNode:
             self._sensor_frame(imu)
 
     def _housekeeping(self) -> None:
+        self._battery_watch()
+        self._link_notes()
         now = self.now()
         if self.ground is not None:
             self.ground.housekeeping(self.wall())
+            for text in self.rejections.poll(self.wall()):
+                self.ground.text(4, text)
+            if self._param_notice and self.ground.last_heard is not None:
+                self.ground.text(4, self._param_notice)
+                self._param_notice = None
         self.supervisor.update(self.status(now))
         self._flush_notices()
 
@@ -217,20 +287,56 @@ class CompanionNode:
             self._latest["gps"] = wire.decode_gps_raw_int(msg, wire.Home())
         elif kind == "BATTERY_STATUS":
             bat = wire.decode_battery_status(msg, self._plant_t)
+            self._check_pack(bat.voltage)
             self._latest["battery"] = bat
-            self._battery_v = bat.voltage
+            self._battery_v, self._battery_at = bat.voltage, self.wall()
         elif kind == "RAW_RPM":
             rpm = self._latest.setdefault("rpm", [0.0] * self.stack.airframe.n_rotors)
             index, omega = wire.decode_raw_rpm(msg)
+            self._check_rotor_speed(index, omega)
             if 0 <= index < len(rpm):
                 rpm[index] = omega
                 self._latest["rpm_new"] = True
         elif kind == "NAMED_VALUE_FLOAT" and msg.name.rstrip("\0") == LOOP_MS:
             self.latency.report(msg.value * 1e-3, msg.time_boot_ms * 1e-3)
         elif kind == "STATUSTEXT" and self.ground is not None:
-            self.ground.text(msg.severity, msg.text)
+            # passed on as text (the console shows controls as their pictures); a severity
+            # past DEBUG (7) is no MAV_SEVERITY, and read as the least severe
+            self.ground.text(min(msg.severity, 7), msg.text)
         elif kind == "RADIO_STATUS" and self.ground is not None:
             self.ground.radio(msg)
+
+    def _check_pack(self, volts: float) -> None:
+        """Refused unless the pack could read this: between half its cells' empty voltage and
+        a tenth above full (a corrupt report must not scale every motor command, nor land)."""
+        spec = self.stack.airframe.battery
+        lo, hi = 0.5 * spec.cells * spec.cell_empty_v, 1.1 * spec.cells * spec.cell_full_v
+        if not lo <= volts <= hi:
+            raise wire.Refused(f"{volts:.1f} V not a {spec.cells}S pack")
+
+    def _check_rotor_speed(self, index: int, omega: float) -> None:
+        """Refused: a speed over OVERSPEED × the motor's top speed, or a motor that reads
+        stopped (under half its idle speed) while it is commanded above idle: ESC telemetry
+        that drops to 0 would otherwise teach the motor-gain estimator a dead motor, and the
+        mixer would drive it to full throttle."""
+        motor = self.stack.airframe.motor
+        if omega > OVERSPEED * motor.omega_max:
+            raise wire.Refused(f"{omega:.0f} rad/s is over {OVERSPEED * motor.omega_max:.0f}")
+        out = self.last_output
+        commanded = (out is not None and 0 <= index < len(out.commands)
+                     and out.commands[index] > 0.05)
+        if commanded and omega < 0.5 * max(motor.omega_min, 0.05 * motor.omega_max):
+            raise wire.Refused(f"motor {index + 1} reads stopped while commanded")
+
+    def _battery_watch(self) -> None:
+        """No battery report for BATTERY_STALE_S: fly without voltage compensation (the
+        nominal voltage) and without the battery failsafe, and say so once."""
+        at = self._battery_at
+        if at is not None and self.wall() - at > BATTERY_STALE_S:
+            self._battery_v = self._battery_at = None
+            self.stack.battery_lost()
+            if self.ground is not None:
+                self.ground.text(4, "Battery reading lost: no voltage compensation")
 
     def _refuse_vehicle(self, reason: str) -> None:
         text = self.refused.refuse(reason, self.wall())
@@ -248,6 +354,9 @@ class CompanionNode:
             ahead = msg.time_usec * 1e-6 - self.vehicle_time.t
             self._refuse_vehicle(f"Sensor frame refused: {ahead:.0f} s ahead")
             return False
+        if verdict == BACK:  # a restart once the next frames confirm it
+            self._refuse_vehicle("Sensor frame refused: its time went back")
+            return False
         if verdict == NEW:
             self._new_vehicle("")
         return True
@@ -263,16 +372,23 @@ class CompanionNode:
             self.ground.text(5, f"New vehicle{where}: starting afresh")
         self.stack.reset()
         self._latest.clear()
+        self._newest.clear()  # the old vehicle's reports say nothing of this one
+        self._frame_in = None
         self._last_usec = -1
         self._last_frame_t = None
 
     def _sensor_frame(self, msg) -> None:
         self.finish_frame()  # an earlier frame of the same read
         started = time.perf_counter()
+        try:
+            imu, baro = wire.decode_highres_imu(msg)
+        except wire.Refused as exc:  # before its time is judged: it must not set the clock
+            self._refuse_vehicle(f"Sensor frame refused: {exc}")
+            return
         if not self._judge_time(msg):
             return
         self._last_usec = msg.time_usec
-        frame = self._frame(msg)
+        frame = self._frame(imu, baro)
         t = frame.t
         self._plant_t, self._plant_wall = t, self.wall()
         # when the frame was there to read: the wall time after the work of reading it (and
@@ -300,14 +416,19 @@ class CompanionNode:
             self.ground.telemetry(self.stats.frames, out, compute[-1] if compute else 0.0,
                                   self._battery_v)
 
-    def _frame(self, msg) -> SensorFrame:
+    def _frame(self, imu, baro) -> SensorFrame:
         """The sensor frame an IMU closes: the IMU and what else arrived since the last one."""
-        imu, baro = wire.decode_highres_imu(msg)
         latest = self._latest
         rpm = tuple(latest["rpm"]) if latest.pop("rpm_new", False) else None
-        return SensorFrame(imu.t, imu, latest.pop("attitude", None), baro,
-                           latest.pop("range", None), latest.pop("gps", None),
-                           latest.pop("battery", None), rpm)
+        frame = SensorFrame(imu.t, imu, latest.pop("attitude", None), baro,
+                            latest.pop("range", None), latest.pop("gps", None),
+                            latest.pop("battery", None), rpm)
+        for kind, sample in (("baro", baro), ("range", frame.range), ("gps", frame.gps),
+                             ("battery", frame.battery)):
+            if sample is not None:
+                self._newest[kind] = sample
+        self._frame_in = frame
+        return frame
 
     def _pilot_command(self, now: float):
         if self.ground is None:
@@ -347,7 +468,35 @@ class CompanionNode:
             throttle=ground.pilot.z if ground is not None and ground.pilot.live else 0.0,
             landed=est is None or self.stack.landed(est))
 
+    def _link_notes(self) -> None:
+        """A link lost or back (a TCP peer, a serial device): on stderr and to the GCS."""
+        for link in (self.vehicle, self.gcs):
+            for note in link.take_notes() if link is not None else ():
+                print(f"companion: {note}", file=sys.stderr)
+                if self.ground is not None:
+                    self.ground.text(4, note)
+
+    def _report_param_file(self, problems: list[str]) -> None:
+        """The start-up problems of the parameter file: each a log line now, and one
+        STATUSTEXT once a ground station is heard (:meth:`_housekeeping`)."""
+        self._param_notice = None
+        if not problems:
+            return
+        for problem in problems:
+            log.warning("companion: %s", problem)
+        kept = self.param_file.loaded_from == self.param_file.backup
+        self._param_notice = "Params file bad: " + ("last good copy loaded" if kept
+                                                    else "defaults in force")
+
     def _flush_notices(self) -> None:
         for n in self.supervisor.take_notices() + self.latency.take_notices():
             if self.ground is not None:
                 self.ground.text(n.severity, n.text)
+
+
+def _signing_state(links: list) -> int:
+    """−1 if none of ``links`` signs, else the packets their signing refused so far."""
+    signed = [link for link in links if link.codec.signing is not None]
+    if not signed:
+        return UNSIGNED
+    return min(sum(link.stats.signature_errors for link in signed), INT32_MAX)

@@ -29,6 +29,7 @@ ends the app makes ``run_gcs`` raise ``ConsoleError`` (a non-zero exit status).
 from __future__ import annotations
 
 import asyncio
+import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -585,7 +586,8 @@ def run_gcs(connect: Any = "udpin:0.0.0.0:14550", signing_key: str | bytes | Non
     given, is called twice a second from the UI loop; a string it returns quits the console
     with that reason (``mavhil up`` uses it to stop when a child program dies). Returns that
     reason (None: the pilot quit); raises ``ConsoleError`` when the console stopped on an
-    error.
+    error. What the link refused (unsigned or forged packets on a signed link, MAVLink 1) is
+    printed on exit.
     """
     from gcs.link_worker import LinkWorker
 
@@ -603,6 +605,11 @@ def run_gcs(connect: Any = "udpin:0.0.0.0:14550", signing_key: str | bytes | Non
     finally:
         if app.worker is not None and not app.is_running:
             worker.stop()
+    refused = worker.link.stats.refused  # what this console's link refused (signing, MAVLink 1)
+    if refused:
+        print("console: refused on the link: " + ", ".join(f"{why} {n}"
+                                                          for why, n in refused.items()),
+              file=sys.stderr)
     if print_cpu:
         wall = max(time.monotonic() - w0, 1e-9)
         print(f"console CPU {100 * (time.process_time() - c0) / wall:.1f} % of one core "

@@ -22,7 +22,11 @@ model is tested without sockets. From the reports at ``t0`` (the oldest within t
 - bytes/s ``= Δbytes_in / (t1 − t0)``; the rate of each message type in Hz is the link's own;
 - round-trip time: the link's TIMESYNC estimate (``rtt = t3 − ts1`` per answer, averaged);
 - level ``ok`` / ``amber`` / ``red`` from loss, RTT and silence (time since the last message
-  ``update`` saw); "link lost" after ``lost_after_s`` (1 s) of silence.
+  ``update`` saw); "link lost" after ``lost_after_s`` (1 s) of silence;
+- signing of each link (`signing_text`): "signed", "unsigned" or "signing rejected N" — the
+  GCS link's N what this console's link refused plus what the companion's GCS links refused
+  (NAMED_VALUE_INT ``sign_gcs``), the vehicle link's as the companion says (``sign_veh``;
+  mavhil/contract.py).
 
 What comes in is checked once, here (gcs/inbound.py): a message with a non-finite or
 implausible value is refused whole, counted by reason (``refusals``, mavhil/refusals.py; the
@@ -58,9 +62,11 @@ import re
 from gcs.battery import TimeLeft, cells_of, lipo_percent
 from gcs.flight_events import FlightEvent, FlightEvents
 from gcs.inbound import refusal, safe_text
-from mavhil.contract import LATENCY_SOURCE, LATENCY_SOURCES, MODE_NAMES, RADIO_LOSS
+from mavhil.contract import (LATENCY_SOURCE, LATENCY_SOURCES, MODE_NAMES, RADIO_LOSS,
+                             SIGNING_GCS, SIGNING_VEHICLE, UNSIGNED)
 from mavhil.geometry import quat_to_euler
 from mavhil.refusals import Refusals
+from mavhil.wire import StatustextAssembler
 
 __all__ = [
     "DEFAULT_MODES",
@@ -69,6 +75,7 @@ __all__ = [
     "LogEntry",
     "ParamEntry",
     "TelemetryModel",
+    "signing_text",
 ]
 
 #: custom_mode → mode name, the companion's modes (HEARTBEAT.custom_mode).
@@ -153,6 +160,16 @@ class LinkHealth:
     signature_errors: int = 0
     crc_errors: int = 0
     tx_dropped: int = 0
+    gcs_signing: str = "unsigned"  # this console's link to the companion (`signing_text`)
+    vehicle_signing: str | None = None  # the companion's vehicle link; None: not said
+
+
+def signing_text(signed: bool, refused: int) -> str:
+    """A link's signing as the link panel shows it: "signing rejected N" once its signing has
+    refused N > 0 packets, else "signed" or "unsigned"."""
+    if refused > 0:
+        return f"signing rejected {refused}"
+    return "signed" if signed else "unsigned"
 
 
 @dataclass(frozen=True)
@@ -280,8 +297,10 @@ class TelemetryModel:
         # where the companion's loop latency (values["lat_ms"]) comes from: "none" | "param" |
         # "plant" | "link" (NAMED_VALUE_INT lat_src, mavhil.contract); None: not said
         self.latency_source: str | None = None
-        # message log, newest first
+        # message log, newest first; a long STATUSTEXT comes in chunks (MAVLink 2 id, chunk_seq)
+        # and is logged whole
         self.log: deque[LogEntry] = deque(maxlen=log_size)
+        self._texts = StatustextAssembler()
         # parameters by name, in index order when listed
         self.params: dict[str, ParamEntry] = {}
         self.param_count: int | None = None
@@ -293,6 +312,8 @@ class TelemetryModel:
         self.t_first: float | None = None
         self.t_last: float | None = None
         self.signed = False
+        # the companion's word on its links' signing (NAMED_VALUE_INT sign_veh, sign_gcs)
+        self.companion_signing: dict[str, int] = {}
         self._acked: dict[int, tuple[int, float]] = {}  # command → (result, t)
         self._gap: tuple[float, bool, str] | None = None  # (silence s, armed, mode) before it
         # plots: (t, value) ring buffers
@@ -523,9 +544,15 @@ class TelemetryModel:
             self.latency_source = LATENCY_SOURCES[code] if 0 <= code < len(LATENCY_SOURCES) \
                 else f"#{code}"
             self._bump("values")
+        elif name in (SIGNING_VEHICLE, SIGNING_GCS):
+            self.companion_signing[name] = int(msg.value)
+            self._bump("link")
 
     def _on_STATUSTEXT(self, msg: Any, now: float) -> None:
-        text = safe_text(msg.text)
+        text = self._texts.feed(msg)
+        if text is None:  # a chunk of a longer text: logged when the last one comes
+            return
+        text = safe_text(text)
         entry = LogEntry(now, min(max(int(msg.severity), 0), 7), text)
         self.log.appendleft(entry)
         if entry.severity <= 4 or _REASON.search(text):
@@ -651,6 +678,7 @@ class TelemetryModel:
             signature_errors=rep.signature_errors if rep is not None else 0,
             crc_errors=rep.crc_errors if rep is not None else 0,
             tx_dropped=rep.tx_dropped if rep is not None else 0,
+            **self._signing(rep),
         )
 
     def has_position(self, now: float) -> bool:
@@ -684,6 +712,16 @@ class TelemetryModel:
     def refused(self) -> int:
         """Messages refused so far (gcs/inbound.py)."""
         return self.refusals.total
+
+    def _signing(self, rep: LinkReport | None) -> dict[str, str | None]:
+        """The link panel's signing words for each link (`signing_text`)."""
+        said = self.companion_signing
+        ours = rep.signature_errors if rep is not None else 0
+        gcs = signing_text(self.signed, ours + max(0, said.get(SIGNING_GCS, 0)))
+        vehicle = said.get(SIGNING_VEHICLE)
+        if vehicle is not None:
+            vehicle = signing_text(vehicle != UNSIGNED, max(0, vehicle))
+        return {"gcs_signing": gcs, "vehicle_signing": vehicle}
 
     def sorted_params(self) -> list[ParamEntry]:
         """Parameters in index order (unknown index last, then by name)."""

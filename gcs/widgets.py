@@ -608,13 +608,27 @@ class MotorBars(ModelWidget):
         return lines.done()
 
 
+def _signing_line(lines: _Lines, label: str, word: str) -> None:
+    """``label signed`` (or unsigned) on one line; a link whose signing refused packets on
+    two, "signing rejected N" in amber on the second (the panel is narrow)."""
+    lines.add(label, "")
+    if word.startswith("signing rejected"):
+        lines.newline()
+        lines.add(word, "bold #ffaf00")
+    else:
+        lines.add(f" {word}", "")
+    lines.newline()
+
+
 class LinkPanel(ModelWidget):
-    """Both links. The GCS link (console ↔ companion): health, RTT, loss, signing; the radio
-    (the vehicle link the companion flies over): its loss as the companion counts it
-    (NAMED_VALUE_FLOAT radio_loss), the vehicle radio's RSSI local/remote (RADIO_STATUS, SiK
-    units 0..254) and errors, and the loop latency the companion flies with, with its source
-    (amber when it has none); then bytes/s, refusals, the companion's loop time and the
-    message rates. CSS classes ``amber``/``red`` and "LINK LOST" after 1 s of silence.
+    """Both links. The GCS link (console ↔ companion): health, RTT, loss, its signing
+    ("signed", "unsigned", "signing rejected N" in amber: what this console's link and the
+    companion's GCS links refused); the radio (the vehicle link the companion flies over): its
+    loss as the companion counts it (NAMED_VALUE_FLOAT radio_loss), the vehicle radio's RSSI
+    local/remote (RADIO_STATUS, SiK units 0..254) and errors, the loop latency the companion
+    flies with, with its source (amber when it has none), and the vehicle link's signing once
+    the companion says; then bytes/s, refusals, the companion's loop time and the message
+    rates. CSS classes ``amber``/``red`` and "LINK LOST" after 1 s of silence.
     Time-dependent (silence), so the tick updates it at a fixed rate (``every``) whether or
     not a report arrived."""
 
@@ -654,7 +668,12 @@ class LinkPanel(ModelWidget):
                                   "red": "bold red"}[h.level])
             add(f"  RTT {rtt}", "")
         nl()
-        add(f"  loss {h.loss_pct:.1f} % · {'signed' if h.signed else 'unsigned'}", "")
+        if h.gcs_signing.startswith("signing rejected"):  # the panel is narrow: two lines
+            add(f"  loss {h.loss_pct:.1f} %", "")
+            nl()
+            add(f"  {h.gcs_signing}", "bold #ffaf00")
+        else:
+            add(f"  loss {h.loss_pct:.1f} % · {h.gcs_signing}", "")
         nl()
         add("radio ", "bold")
         radio_loss = m.radio_loss_pct
@@ -672,11 +691,11 @@ class LinkPanel(ModelWidget):
         else:
             add("  latency —", "dim")
         nl()
+        if h.vehicle_signing is not None:  # the companion's vehicle link, as it says
+            _signing_line(lines, "  vehicle link", h.vehicle_signing)
         add(f"{h.bytes_per_s / 1000:.1f} kB/s", "")
         if r is not None:
             add(f" · radio err {r.rxerrors}", "")
-        if h.signature_errors:
-            add(f" · {h.signature_errors} bad sig", "bold #ffaf00")
         if m.refused:
             add(f" · {m.refused} refused", "bold #ffaf00")
         nl()

@@ -13,7 +13,15 @@ MAVProxy), so a mode with an ArduCopter equivalent has its number there: ATTITUD
 STABILIZE 0, ALT_HOLD 2, POSITION is LOITER 5, LAND 9; the two with none, VELOCITY and TAKEOFF,
 take 64 and 65, clear of ArduCopter's. A DO_SET_MODE is read by :func:`requested_mode`: a
 number of ours, an ArduCopter mode we do not fly (refused, named), or PX4's encoding as MAVSDK
-sends it (main mode, sub mode). The MAVLink standard modes (MAV_STANDARD_MODE, for
+sends it (main mode, sub mode).
+
+MAVSDK reads the custom_mode of any autopilot but ArduPilot as PX4's (main mode in bits
+16–23, sub mode in 24–31), so no one numbering names the modes for both it and MAVProxy: a
+GCS link speaks one of :data:`MODE_NUMBERINGS` (``mavhil companion --mode-numbers``).
+``arducopter`` (the default) is the table above; ``px4`` is :data:`PX4_CUSTOM_MODE`, PX4's
+mode of the same behaviour: ATTITUDE STABILIZED, ALT_HOLD ALTCTL, VELOCITY POSCTL (the sticks
+a velocity, centred holds), POSITION AUTO.LOITER, TAKEOFF AUTO.TAKEOFF, LAND AUTO.LAND;
+OFFBOARD is refused (the companion does not follow MAVSDK's setpoints). The MAVLink standard modes (MAV_STANDARD_MODE, for
 AVAILABLE_MODES, CURRENT_MODE and MAV_CMD_DO_SET_STANDARD_MODE) are :data:`STANDARD_MODE`.
 
 **Commands.** COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM with param1 0 and param2
@@ -30,7 +38,10 @@ latency, ms); :data:`LOOP_US` and :data:`LATENCY_MS` (companion → GCS: its com
 µs, and the loop latency it flies with, ms; :data:`RADIO_LOSS`, with each RADIO_STATUS it
 forwards from the vehicle, the vehicle link's packet loss since the previous one, %);
 NAMED_VALUE_INT :data:`LATENCY_SOURCE` (companion
-→ GCS, beside it: where that latency comes from, the index in :data:`LATENCY_SOURCES`).
+→ GCS, beside it: where that latency comes from, the index in :data:`LATENCY_SOURCES`);
+NAMED_VALUE_INT :data:`SIGNING_VEHICLE` and :data:`SIGNING_GCS` (companion → GCS, 2 Hz: the
+signing of the vehicle link and of its GCS links: −1 unsigned, else how many packets the
+signing refused so far, 0 signed and nothing refused).
 
 **Pilot.** MANUAL_CONTROL x, y, z, r in ±:data:`STICK_SCALE`; the companion reads x, y (the
 tilt), r (yaw) as −1..1 and z as 0..1.
@@ -41,13 +52,15 @@ from __future__ import annotations
 import enum
 import math
 
-from pymavlink.dialects.v20 import common as mavlink2
+from mavhil.dialect import mavlink2
 
 __all__ = ["VEHICLE_SYSID", "AUTOPILOT_COMPID", "COMPANION_COMPID", "GCS_SYSID", "GCS_COMPID",
            "FORCE_DISARM", "Mode", "MODE_NAMES", "CUSTOM_MODE", "MODE_OF_CUSTOM",
-           "STANDARD_MODE", "MODE_OF_STANDARD", "ARDUCOPTER_MODES", "requested_mode", "IGNORE_ROLL_RATE", "IGNORE_PITCH_RATE",
+           "STANDARD_MODE", "MODE_OF_STANDARD", "ARDUCOPTER_MODES", "requested_mode",
+           "MODE_NUMBERINGS", "PX4_CUSTOM_MODE", "custom_mode", "IGNORE_ROLL_RATE", "IGNORE_PITCH_RATE",
            "IGNORE_YAW_RATE", "IGNORE_RATES", "IGNORE_THRUST", "IGNORE_ATTITUDE", "LOOP_MS",
-           "LOOP_US", "LATENCY_MS", "RADIO_LOSS", "LATENCY_SOURCE", "LATENCY_SOURCES", "STICK_SCALE",
+           "LOOP_US", "LATENCY_MS", "RADIO_LOSS", "LATENCY_SOURCE", "LATENCY_SOURCES",
+           "SIGNING_VEHICLE", "SIGNING_GCS", "UNSIGNED", "STICK_SCALE",
            "ACTUATOR_CHANNELS"]
 
 M = mavlink2
@@ -104,19 +117,42 @@ STANDARD_MODE: dict[Mode, int] = {
 }
 MODE_OF_STANDARD: dict[int, Mode] = {number: mode for mode, number in STANDARD_MODE.items()}
 
-# PX4's custom_mode as MAVSDK sends it for a non-ArduPilot autopilot: DO_SET_MODE param2 the
-# main mode, param3 the sub mode (PX4 px4_custom_mode.h); only AUTO (4) has sub modes
+# PX4's custom_mode (px4_custom_mode.h): main mode in bits 16–23, sub mode in 24–31; as MAVSDK
+# sends it in a DO_SET_MODE, param2 the main mode, param3 the sub mode (AUTO's only)
+PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
+                  7: "STABILIZED", 8: "RATTITUDE", 9: "SIMPLE", 10: "TERMINATION"}
 PX4_AUTO = 4
 PX4_AUTO_MODES = {1: "AUTO.READY", 2: "AUTO.TAKEOFF", 3: "AUTO.LOITER", 4: "AUTO.MISSION",
                   5: "AUTO.RTL", 6: "AUTO.LAND", 8: "AUTO.FOLLOW_TARGET", 9: "AUTO.PRECLAND"}
 PX4_MODE = {2: Mode.TAKEOFF, 3: Mode.POSITION, 6: Mode.LAND}  # AUTO sub mode → ours
+PX4_MAIN = {2: Mode.ALT_HOLD, 3: Mode.VELOCITY, 7: Mode.ATTITUDE}  # main mode → ours
+
+MODE_NUMBERINGS = ("arducopter", "px4")
 
 
-def requested_mode(param2: float, param3: float) -> tuple[Mode | None, str]:
+def _px4(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+#: HEARTBEAT custom_mode of each flight mode on a GCS link speaking PX4's numbers (MAVSDK)
+PX4_CUSTOM_MODE: dict[Mode, int] = {
+    Mode.ATTITUDE: _px4(7), Mode.ALT_HOLD: _px4(2), Mode.VELOCITY: _px4(3),
+    Mode.POSITION: _px4(PX4_AUTO, 3), Mode.TAKEOFF: _px4(PX4_AUTO, 2),
+    Mode.LAND: _px4(PX4_AUTO, 6)}
+
+
+def custom_mode(mode: Mode, numbering: str = "arducopter") -> int:
+    """The HEARTBEAT custom_mode of ``mode`` in ``numbering`` (one of MODE_NUMBERINGS)."""
+    return (PX4_CUSTOM_MODE if numbering == "px4" else CUSTOM_MODE)[mode]
+
+
+def requested_mode(param2: float, param3: float,
+                   numbering: str = "arducopter") -> tuple[Mode | None, str]:
     """The flight mode a MAV_CMD_DO_SET_MODE asks for (param2 custom mode, param3 custom sub
     mode), or None and why it is refused. A sub mode (param3 ≠ 0) is PX4's AUTO encoding
-    (MAVSDK's ``hold()``: 4, 3 → POSITION); else param2 is one of our numbers, and an
-    ArduCopter number we do not fly is refused by its name, never taken for another mode."""
+    (MAVSDK's ``hold()``: 4, 3 → POSITION); else param2 is a number of the link's
+    ``numbering`` — ours, where an ArduCopter number we do not fly is refused by its name,
+    never taken for another mode; or PX4's main mode."""
     if not (math.isfinite(param2) and math.isfinite(param3)):
         return None, "NaN mode"
     custom, sub = int(param2), int(param3)
@@ -127,6 +163,10 @@ def requested_mode(param2: float, param3: float) -> tuple[Mode | None, str]:
             else f"PX4 mode {custom}.{sub}"
         mode = PX4_MODE.get(sub) if custom == PX4_AUTO else None
         return (mode, "") if mode is not None else (None, f"{name} not supported")
+    if numbering == "px4":
+        if custom in PX4_MAIN:
+            return PX4_MAIN[custom], ""
+        return None, f"{PX4_MAIN_MODES.get(custom, f'PX4 mode {custom}')} not supported"
     if custom in MODE_OF_CUSTOM:
         return MODE_OF_CUSTOM[custom], ""
     if custom in ARDUCOPTER_MODES:
@@ -151,6 +191,9 @@ LATENCY_SOURCE = "lat_src"  # companion → GCS: the index in LATENCY_SOURCES
 #: where the companion's loop latency comes from (companion/latency.py): fixed by a parameter,
 #: the plant's loop_ms, measured over the link, or not known
 LATENCY_SOURCES = ("none", "param", "plant", "link")
+SIGNING_VEHICLE = "sign_veh"  # companion → GCS: the vehicle link's signing (UNSIGNED, or refused)
+SIGNING_GCS = "sign_gcs"  # companion → GCS: its GCS links' signing (UNSIGNED, or refused)
+UNSIGNED = -1  # a SIGNING_* value: the link is not signed
 
 STICK_SCALE = 1000  # MANUAL_CONTROL full deflection
 ACTUATOR_CHANNELS = 16  # HIL_ACTUATOR_CONTROLS controls[]

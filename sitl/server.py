@@ -15,13 +15,16 @@ All loops are bounded by ``duration_s`` of plant time (or run until ``stop()``).
 from __future__ import annotations
 
 import math
+import sys
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
 from mavhil import wire
 from mavhil.link import Codec, Link
 from mavhil.link.wait import wait_readable
+from mavhil.window import window
 from sitl.endpoint import PlantEndpoint
 
 __all__ = ["ServerStats", "SitlServer"]
@@ -38,7 +41,7 @@ ANSWER_SPINS = 3
 class ServerStats:
     frames: int = 0
     lockstep_timeouts: int = 0  # frames whose answer did not come within the timeout
-    lateness: list[float] = field(default_factory=list)  # s, real time: frame start − due
+    lateness: deque = field(default_factory=window)  # s, real time: frame start − due
     wall_s: float = 0.0
     # (time_usec answered, plant time the setpoint's bytes were read) per setpoint, when the
     # server records arrivals: the loop latency without the radio and the 1 ms physics step
@@ -69,7 +72,7 @@ class SitlServer:
         # arrival, and only accounted when the radio delivers them); a stream's chunks (TCP,
         # serial: a packet may span two reads) with this streaming codec of its own.
         self._peek = Codec(0, 0, link.codec.signing)
-        self._datagrams = link.transport.kind in ("udpin", "udpout", "memory")
+        self._datagrams = link.codec.datagrams
         self._stopped = False
         self._t0_wall: float | None = None  # real time: wall time of plant time 0
 
@@ -126,13 +129,12 @@ class SitlServer:
         period = ep.frame_period
         self._t0_wall = t0_wall = time.monotonic() - ep.t / self.speed
         k = round(ep.t / period)
-        up = ep.radio.up
         while not self._done():
             t_frame = k * period
             while True:  # between frames: deliver up-link bytes, read the companion
                 plant_now = (time.monotonic() - t0_wall) * self.speed
-                for data in up.receive(plant_now):
-                    self.link.send_bytes(data)
+                for d in ep.deliver_up(plant_now):
+                    self.link.send_bytes(d.data)
                     self._answer_until = time.monotonic() + ANSWER_SPINS * self.spin_s
                 if plant_now >= t_frame:
                     break
@@ -193,6 +195,8 @@ class SitlServer:
         ep.frame()
         self.stats.frames += 1
         self.link.flush()  # the tlog holds every frame as it goes out
+        for note in self.link.take_notes():  # a TCP or serial peer lost or back
+            print(f"sitl: {note}", file=sys.stderr)
         if self.truth is not None:
             self._send_truth()
         if self.on_frame is not None:

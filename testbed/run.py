@@ -43,8 +43,11 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from companion.assembly import CompanionSpec, build_node
 from companion.modes import Mode
+from companion.params import ParamError
 from mavhil import wire
 from mavhil.contract import CUSTOM_MODE, FORCE_DISARM, LATENCY_MS, LATENCY_SOURCE, LATENCY_SOURCES
 from mavhil.errors import ConfigError
@@ -64,6 +67,7 @@ __all__ = ["FlightLog", "FlightResult", "FlightError", "ScriptedGcs", "PlantRig"
            "run_scenario"]
 
 M = wire.M
+HEARTBEAT_STREAM = 0x4842  # the ground station's heartbeat jitter: its own seeded stream
 
 
 class FlightError(RuntimeError):
@@ -95,6 +99,7 @@ class FlightLog:
     # (t, s, source) the companion's loop latency and its source, NAMED_VALUE_FLOAT lat_ms and
     # NAMED_VALUE_INT lat_src (mavhil.contract.LATENCY_SOURCES) as the GCS receives them (2 Hz)
     latency_reports: list = field(default_factory=list)
+    heartbeats: list = field(default_factory=list)  # t of each HEARTBEAT the GCS sent
 
 
 @dataclass
@@ -198,7 +203,7 @@ class MemoryTransport(Transport):
 def _memory_link(transport: MemoryTransport, sysid: int, compid: int, tlog: str | None) -> Link:
     writer = TlogWriter(tlog) if tlog else None
     stats = LinkStats(clock=time.monotonic, detailed=False)
-    codec = Codec(sysid, compid, None, stats=stats, tlog=writer)
+    codec = Codec(sysid, compid, None, stats=stats, tlog=writer, datagrams=True)
     return Link(parse_address("udpin:127.0.0.1:0"), transport, codec,
                 Timesync(period_s=None), clock=time.monotonic, tlog=writer,
                 owns_tlog=writer is not None)
@@ -212,7 +217,12 @@ class ScriptedGcs:
     advance ramps, send MANUAL_CONTROL (every ``period_frames`` frames or when an event fired;
     HEARTBEAT at 1 Hz) and the attitude target being streamed, all in one datagram, then
     ``sync()``: the companion handles it before anything the plant sends next (in-process a
-    direct call; over UDP a step of the driven child, testbed/pipeline.py)."""
+    direct call; over UDP a step of the driven child, testbed/pipeline.py).
+
+    A stock ground station (the scenario's ``gcs.sticks = false``) sends no MANUAL_CONTROL,
+    and its HEARTBEAT goes at the first frame it is due, whatever the period; with
+    ``gcs.heartbeat_jitter_ms`` each interval is 1 s plus a draw from U(0, jitter), from a
+    generator seeded by the scenario's seed."""
 
     def __init__(self, scenario: Scenario, link: Link, sync, log: FlightLog,
                  period_frames: int = 2):
@@ -225,6 +235,11 @@ class ScriptedGcs:
         self.attitude: tuple | None = None  # (q_d, thrust or None)
         self.alive = True
         self._last_hb = -math.inf
+        self._sticks = scenario.gcs.sticks
+        self._jitter_s = scenario.gcs.heartbeat_jitter_ms * 1e-3
+        self._rng = np.random.default_rng([scenario.seed, HEARTBEAT_STREAM]) \
+            if self._jitter_s > 0.0 else None
+        self._hb_interval = self._next_interval()
         self._mode = None
         self._lat_ms = math.nan  # the last lat_ms, paired with the lat_src after it
 
@@ -250,11 +265,14 @@ class ScriptedGcs:
         talk = fired or k % self.period == 0
         self.log.stick.append((self.stick["x"], self.stick["y"], self.stick["z"], self.stick["r"]))
         self.log.attitude_cmd.append(self.attitude[0] if self.attitude is not None else None)
-        if self.alive and talk:
-            if t - self._last_hb >= 1.0 - 1e-9:
+        if self.alive and (talk or not self._sticks):
+            if t - self._last_hb >= self._hb_interval - 1e-9:
                 self._last_hb = t
+                self._hb_interval = self._next_interval()
+                self.log.heartbeats.append(t)
                 msgs.append(mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                                  M.MAV_STATE_ACTIVE))
+        if self.alive and talk and self._sticks:
             s = self.stick
             msgs.append(wire.manual_control(mav, s["x"], s["y"], s["z"], s["r"]))
         if self.alive and talk and self.attitude is not None:
@@ -263,6 +281,10 @@ class ScriptedGcs:
         if msgs:
             self.link.send_many(msgs)
         self.sync()
+
+    def _next_interval(self) -> float:
+        """The time from this HEARTBEAT to the next: 1 s, plus the jitter's draw."""
+        return 1.0 + (self._rng.uniform(0.0, self._jitter_s) if self._rng is not None else 0.0)
 
     def _fire(self, ev, t: float) -> list:
         mav = self.link.mav
@@ -457,8 +479,10 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
                                              (node_side, 1, 1), (gcs_side, 255, 190)))
         node = build_node(spec, node_vehicle, node_gcs, wall=lambda: clock[0],
                           source=sc.source_file)
+        _check_params(sc, node)
     else:
         node = build_node(spec, None, None, source=sc.source_file)  # names the parameters
+        _check_params(sc, node)  # before the child starts
         tlogs = {role: path for role in ("vehicle", "gcs")
                  if (path := tlog(f"companion-{role}")) is not None}
         child = CompanionChild(ChildSpec(spec, tlogs, spin_s), FlightError,
@@ -472,7 +496,6 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
         gcs_link = keep(open_link(f"udpout:127.0.0.1:{ports['gcs']}",
                                   source_system=255, source_component=190, tlog=tlog("gcs"),
                                   timesync_period_s=None, stats=False, wrap=gated))
-    _check_params(sc, node)
     rig = build_plant(sc, plant_link.codec)
     log = FlightLog()
     gcs = ScriptedGcs(sc, gcs_link, lambda: sync(), log, period)
@@ -515,18 +538,25 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
     wall = time.monotonic() - started
     if child is not None:
         final = child.finish()
-        node.stats.compute_us[:] = final["compute_us"]
-        node.stats.answer_us[:] = final["answer_us"]
+        node.stats.compute_us.extend(final["compute_us"])
+        node.stats.answer_us.extend(final["answer_us"])
         node.stats.setpoints = final["setpoints"]
     return _result(sc, in_process, log, wall, rig, server, node)
 
 
 def _check_params(sc: Scenario, node) -> None:
+    """Every ``[companion.params]`` value a parameter of this companion, within its range
+    (companion/params.py), before anything flies; ConfigError naming the key."""
     known = set(node.params.names())
-    for name, _ in sc.companion.params:
+    for name, value in sc.companion.params:
         if name not in known:
             raise ConfigError(sc.source_file, f"companion.params.{name}",
                               f"unknown parameter (known: {', '.join(sorted(known))})")
+        try:
+            node.params.check(name, value)
+        except ParamError as exc:
+            raise ConfigError(sc.source_file, f"companion.params.{name}",
+                              f"{value!r} {exc.problem}") from None
 
 
 def _result(sc: Scenario, in_process: bool, log: FlightLog, wall: float, rig: PlantRig,

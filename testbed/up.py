@@ -26,8 +26,37 @@ QGroundControl listens by default and MAVProxy with ``--master=udpin:127.0.0.1:1
 commands are obeyed as the console's. Other ports let several stacks run side by side.
 ``--controller`` / ``--estimator`` name what the companion flies (companion/registry.py:
 bundled, an installed entry point, or ``module:factory``); both are checked for the airframe,
-and the ports this binds for being free, before any child starts: a bad name or a busy port is
-one line and exit 2.
+each child's whole command line (``--sitl-arg`` included) by that program's own reader, the
+signing key read (or created), and the ports this binds for being free, before any child
+starts: a bad name, value or file or a busy port is one line and exit 2.
+
+**Signing, by default.** Both links are signed (MAVLink 2 message signing,
+mavhil/link/signing.py): the vehicle link (plant ↔ companion) and the GCS links (companion ↔
+console, companion ↔ the extra port), all with one key. The key is the file
+``$XDG_CONFIG_HOME/mavhil/signing.key`` (``~/.config/mavhil/`` when unset), created on first
+use with mode 0600 in a folder made 0700, 64 hex digits from ``os.urandom``; ``--signing-key
+FILE`` chooses another (created the same way if missing), ``--no-signing`` signs nothing. The
+children are handed the file's *path* (``--signing-key PATH``): the key itself is never on a
+command line (``ps`` shows those to every user). On a signed link every unsigned packet but a
+radio's RADIO_STATUS is refused, and so are replays, forgeries and timestamps from the future;
+each refusal is counted, said in a STATUSTEXT (rate-limited) and listed in the programs' exit
+summaries.
+
+**A stock ground station on the extra port** (QGroundControl, MAVProxy) is read-only unless it
+has the key. It sees everything the companion sends — the packets are signed, and a ground
+station without a key reads signed packets as any other (the MAVLink libraries check a
+signature only when they have a key) — but what it sends unsigned is refused: its commands
+(arm, modes, take-off), parameter sets, sticks and its heartbeat, which therefore never holds
+off the GCS-loss failsafe either; each refusal comes back to it as a STATUSTEXT ("gcs2:
+unsigned COMMAND_LONG refused"), so its user sees why. To command from it, give it the key:
+MAVProxy's ``signing key PASSPHRASE`` uses SHA-256 of the passphrase, so write that as the key
+file (``printf %s PASSPHRASE | sha256sum | cut -c1-64 > FILE; chmod 600 FILE``) and start
+``mavhil up --signing-key FILE``. Why not accept it unsigned:
+the MAVLink spec leaves unsigned acceptance to the implementation, naming a secure channel
+(USB, a wired link) as one reason — ArduPilot accepts everything unsigned on its USB port, PX4
+up to v1.17 could (``MAV_SIGN_CFG`` 1, all but USB), PX4 v1.18 signs every link and admits only
+HEARTBEAT, RADIO_STATUS, ADSB_VEHICLE and COLLISION unsigned — but UDP on 127.0.0.1 is no
+secure channel: any local program, any user's, can send to it, and would then fly the vehicle.
 """
 
 from __future__ import annotations
@@ -47,17 +76,22 @@ from gcs.app import ConsoleError, run_gcs
 from gcs.link_worker import load_signing
 from gcs.params import meta_from_dict, read_params
 from mavhil.airframe import load_airframe
+from mavhil.config import flag_type
 from mavhil.contract import GCS_COMPID, GCS_SYSID
 from mavhil.errors import ConfigError, LinkError
 from mavhil.link import open_link
+from mavhil.link.signing import user_key
 from mavhil.link.transport import ADDRESS_IN_USE, check_free
+from sitl.cli import IMPAIRMENTS
+from testbed.cli import program_parser
 from testbed.fly_cli import add_companion_arguments
 from testbed.param_meta import param_meta
 from testbed.scenario import check_companion_name
 
 __all__ = ["add_arguments", "run", "Children", "companion_choice", "check_ports",
            "gcs_links", "busy_ports", "joining", "session_dir", "check_params_file",
-           "wait_for_flight", "STARTUP_S"]
+           "wait_for_flight", "STARTUP_S", "signing_key", "child_commands", "signed",
+           "preflight"]
 
 HOST = "127.0.0.1"
 QGC_PORT = 14550  # where QGroundControl listens by default
@@ -72,23 +106,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--output", default="motors", choices=("motors", "attitude"),
                    help="what the companion sends the plant: motors (HIL_ACTUATOR_CONTROLS) "
                         "or attitude (SET_ATTITUDE_TARGET, the plant closes the inner loop)")
-    p.add_argument("--latency-ms", type=float, default=20.0, metavar="MS",
-                   help="radio latency each way, ms")
-    p.add_argument("--loss", type=float, default=0.0, metavar="P",
+    p.add_argument("--latency-ms", type=flag_type(**IMPAIRMENTS["latency-ms"][3]), default=20.0,
+                   metavar="MS", help="radio latency each way, ms, 0..10000")
+    p.add_argument("--loss", type=flag_type(**IMPAIRMENTS["loss"][3]), default=0.0, metavar="P",
                    help="radio packet loss probability each way, 0..1")
-    p.add_argument("--baud", type=int, default=0, help="radio bandwidth, baud (0 = unlimited)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
-                   help="seed of the plant's random draws (sensor noise, radio)")
-    p.add_argument("--vehicle-port", type=int, default=14540,
-                   help="UDP port of the vehicle link (the companion listens)")
-    p.add_argument("--gcs-port", type=int, default=14551,
-                   help="UDP port of the console (it listens; the companion sends to it)")
-    p.add_argument("--gcs-extra-port", type=int, default=14550,
+    p.add_argument("--baud", type=flag_type(int, **IMPAIRMENTS["baud"][3]), default=0,
+                   metavar="BAUD", help="radio bandwidth, baud, at most 10000000 (0 = unlimited)")
+    p.add_argument("--seed", type=flag_type(int, ge=0), default=0, metavar="N",
+                   help="seed of the plant's random draws (sensor noise, radio), ≥ 0")
+    port = flag_type(int)  # in range and each its own: check_ports
+    p.add_argument("--vehicle-port", type=port, default=14540, metavar="PORT",
+                   help="UDP port of the vehicle link (the companion listens), 1..65535")
+    p.add_argument("--gcs-port", type=port, default=14551, metavar="PORT",
+                   help="UDP port of the console (it listens; the companion sends to it), "
+                        "1..65535")
+    p.add_argument("--gcs-extra-port", type=port, default=14550, metavar="PORT",
                    help="UDP port the companion also sends its telemetry to, for another "
                         "ground station: QGroundControl listens on 14550 by default, MAVProxy "
                         "with --master=udpin:127.0.0.1:PORT (0: none)")
-    p.add_argument("--signing-key", default=None, metavar="FILE",
-                   help="MAVLink 2 signing key file for both links (created 0600 if missing)")
+    sign = p.add_mutually_exclusive_group()
+    sign.add_argument("--signing-key", default=None, metavar="FILE",
+                      help="sign both links with the key in FILE (64 hex digits; created 0600 "
+                           "if missing); default: ~/.config/mavhil/signing.key, created on "
+                           "first use ($XDG_CONFIG_HOME/mavhil/ when set)")
+    sign.add_argument("--no-signing", action="store_true",
+                      help="sign nothing: every program on the machine may command the vehicle")
     p.add_argument("--params", default=None, metavar="FILE",
                    help="the companion's parameters: loaded at start, every PARAM_SET saved "
                         "to it (TOML NAME = value; created at the first change)")
@@ -340,48 +382,109 @@ def _write_meta(args: argparse.Namespace, folder: Path) -> dict:
     return meta
 
 
+def signing_key(args: argparse.Namespace) -> Path | None:
+    """The key file the three programs sign with (None: ``--no-signing``): ``--signing-key``,
+    else the user's (`mavhil.link.signing.user_key`), made on first use; its key is read, so a
+    file that holds none is a ConfigError before any child starts."""
+    if args.no_signing:
+        return None
+    path, _ = user_key(args.signing_key)
+    return path
+
+
+def child_commands(args: argparse.Namespace, key: Path | None,
+                   log_dir: Path | None = None) -> dict[str, list[str]]:
+    """The children's ``mavhil`` arguments, by name: the companion first (it binds the vehicle
+    port the plant sends to), then the plant; each handed the key file's path, the companion
+    ``--params``, and with ``log_dir`` each its tlogs there."""
+    vehicle = f"{HOST}:{args.vehicle_port}"
+    signing = ["--signing-key", str(key)] if key is not None else []
+    params = ["--params", args.params] if args.params else []
+    tlogs = {"companion": ["--tlog", str(log_dir / "companion")] if log_dir else [],
+             "sitl": ["--tlog", str(log_dir / "sitl.tlog")] if log_dir else []}
+    return {
+        "companion": ["companion", "--vehicle", f"udpin:{vehicle}", *gcs_links(args),
+                      "--airframe", args.airframe, *companion_choice(args), "--output",
+                      args.output, *signing, *params, *tlogs["companion"]],
+        "sitl": ["sitl", "--link", f"udpout:{vehicle}", "--airframe", args.airframe,
+                 "--latency-ms", str(args.latency_ms), "--loss", str(args.loss),
+                 "--baud", str(args.baud), "--seed", str(args.seed), *signing,
+                 *tlogs["sitl"], *args.sitl_arg],
+    }
+
+
+def preflight(argvs: dict[str, list[str]]) -> None:
+    """Each child's command line read by that program's own parser and settings (so a bad
+    ``--sitl-arg`` is refused here, naming its flag, not by a child after the console
+    started). A UsageError or ConfigError names the flag or file."""
+    for argv in argvs.values():
+        parser, module = program_parser(argv[0])
+        module.settings(parser.parse_args(argv[1:]))
+
+
+def check_log_dir(path: str) -> None:
+    """ConfigError naming ``--log-dir`` when it could not be made or used: a file, or under
+    one, or in a folder this user may not write (checked without making it)."""
+    p = Path(path)
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        raise ConfigError(path, "log_dir", f"{p} is a file, not a folder")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise ConfigError(path, "log_dir", f"{p}: permission denied")
+
+
+def make_log_dir(path: str) -> Path:
+    """The ``--log-dir`` folder, made if missing; ConfigError naming it when it cannot be."""
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(path, "log_dir", (exc.strerror or str(exc)).lower()) from None
+    return Path(path)
+
+
 def run(args: argparse.Namespace) -> int:
-    choice = companion_choice(args)  # before any child starts
+    companion_choice(args)  # a bad name before anything else
     check_ports(args)
     check_params_file(args)
+    key = signing_key(args)  # read, or created, once: before the children share it
+    log_dir = session_dir(args)
+    commands = child_commands(args, key, log_dir)
+    preflight(commands)
+    if args.log_dir:
+        check_log_dir(args.log_dir)
     busy = busy_ports(args)
     if busy:
         them = "it" if len(busy) == 1 else "them"
         print(f"mavhil up: address in use: {', '.join(busy)}; another program holds {them}: "
               f"stop it, or choose another port", file=sys.stderr)
         return 2
-    log_dir = session_dir(args)
-    log_dir.mkdir(parents=True, exist_ok=True)
-    vehicle = f"{HOST}:{args.vehicle_port}"
+    if args.log_dir:
+        make_log_dir(args.log_dir)
+    else:
+        log_dir.mkdir(parents=True, exist_ok=True)
     gcs = f"{HOST}:{args.gcs_port}"
-    signing = ["--signing-key", args.signing_key] if args.signing_key else []
-    params = ["--params", args.params] if args.params else []
     print(f"mavhil up: {joining(args)}", file=sys.stderr)
+    print(f"mavhil up: {signed(key)}", file=sys.stderr)
     print(f"mavhil up: session folder {log_dir}", file=sys.stderr)
     meta = meta_from_dict(_write_meta(args, log_dir))
     children = Children(log_dir)
     reason, status = "console closed", 0
     link = None
     try:
+        key_file = None if key is None else str(key)
         link = open_link(f"udpin:{gcs}", source_system=GCS_SYSID, source_component=GCS_COMPID,
-                         signing=load_signing(args.signing_key),
+                         signing=load_signing(key_file),
                          tlog=str(log_dir / "console.tlog"), timesync_period_s=1.0)
         exit_app: list = []
         _on_signals(children, lambda why: exit_app[0](why) if exit_app else None)
-        children.start("companion", [
-            "companion", "--vehicle", f"udpin:{vehicle}", *gcs_links(args),
-            "--airframe", args.airframe, *choice, "--output", args.output, *signing, *params,
-            "--tlog", str(log_dir / "companion")])
-        children.start("sitl", [
-            "sitl", "--link", f"udpout:{vehicle}", "--airframe", args.airframe,
-            "--latency-ms", str(args.latency_ms), "--loss", str(args.loss),
-            "--baud", str(args.baud), "--seed", str(args.seed), *signing,
-            "--tlog", str(log_dir / "sitl.tlog"), *args.sitl_arg])
+        for name, argv in commands.items():
+            children.start(name, argv)
         print("mavhil up: waiting for the plant and the companion …", file=sys.stderr)
         gone = wait_for_flight(children, link)
         if gone is not None:
             return _child_failed(children, *gone)
-        result = run_gcs(link, args.signing_key, watch=children.dead, param_meta=meta,
+        result = run_gcs(link, key_file, watch=children.dead, param_meta=meta,
                          param_file=args.params or log_dir / "params.toml",
                          on_app=exit_app.append)
         link = None  # the console's worker owned and closed it
@@ -407,3 +510,11 @@ def run(args: argparse.Namespace) -> int:
             and status == 1 and reason.startswith(gone[0]):
         return _child_failed(children, *gone)
     return status
+
+
+def signed(key: Path | None) -> str:
+    """What ``up`` prints at start about signing."""
+    if key is None:
+        return "signing off (--no-signing): any program on this machine may command the vehicle"
+    return (f"both links signed with the key in {key}; a ground station without it is "
+            f"read-only")

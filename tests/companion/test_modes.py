@@ -51,6 +51,25 @@ def test_emergency_stop_in_the_air_always_disarms():
     assert any("EMERGENCY" in n.text for n in sup.take_notices())
 
 
+def test_an_emergency_stop_is_remembered_until_the_next_arming():
+    sup = armed_supervisor()
+    assert not sup.emergency_stopped
+    sup.disarm(force=True, landed=False)
+    assert sup.emergency_stopped
+    sup.disarm(force=True)  # already disarmed: nothing new
+    assert sup.emergency_stopped
+    assert sup.arm(READY)[0] and not sup.emergency_stopped
+    sup.disarm()  # landed, not forced
+    assert not sup.emergency_stopped
+
+
+def test_the_arming_refusal_can_be_read_without_arming():
+    sup = Supervisor()
+    assert sup.arming_refusal(READY) == ""
+    assert sup.arming_refusal(replace(READY, throttle=0.5)) == "throttle not low"
+    assert not sup.armed and sup.take_notices() == []
+
+
 def test_gcs_loss_levels_and_holds_then_lands():
     sup = armed_supervisor(gcs_timeout_s=1.0, gcs_land_after_s=5.0)
     flying = replace(READY, landed=False)
@@ -100,11 +119,22 @@ def test_vehicle_link_loss_is_reported_once():
     assert texts.count("Vehicle link lost: not commanding") == 1 and sup.vehicle_failsafe
 
 
-def test_low_battery_lands():
-    sup = armed_supervisor(battery_land_v=9.9)
+def test_a_battery_low_for_battery_low_s_lands():
+    sup = armed_supervisor(battery_land_v=9.9, battery_low_s=5.0)
     s = replace(READY, now=10.0, battery_v=9.8, landed=False)
-    assert sup.update(s) == Mode.LAND
+    assert sup.update(s) != Mode.LAND
+    assert sup.update(replace(s, now=14.9)) != Mode.LAND
+    assert sup.update(replace(s, now=15.0)) == Mode.LAND
     assert any("Battery" in n.text for n in sup.take_notices())
+
+
+def test_one_low_battery_report_among_good_ones_does_not_land():
+    sup = armed_supervisor(battery_land_v=9.9, battery_low_s=5.0)
+    s = replace(READY, now=10.0, landed=False)
+    for k in range(20):  # a low report every other second for 20 s
+        now = 10.0 + k
+        assert sup.update(replace(s, now=now, last_sensor=now, last_gcs=now,
+                                  battery_v=9.0 if k % 2 else 11.1)) != Mode.LAND
 
 
 def test_custom_mode_numbers_are_arducopters_where_it_has_the_mode():
@@ -131,3 +161,17 @@ def test_the_heartbeat_names_the_mode_arming_enters_while_disarmed():
     assert sup.shown_mode == Mode.ATTITUDE
     sup.set_mode(Mode.ALT_HOLD, READY)
     assert not sup.armed and sup.shown_mode == Mode.ALT_HOLD
+
+
+def test_on_a_px4_numbered_link_each_mode_is_the_px4_mode_of_the_same_behaviour():
+    """MAVSDK decodes a non-ArduPilot custom_mode as PX4's: main mode in bits 16-23, sub mode
+    in 24-31 (px4_custom_mode.h); --mode-numbers px4 names each of our modes so."""
+    from mavhil.contract import PX4_CUSTOM_MODE, custom_mode, requested_mode
+    decoded = {mode: ((n >> 16) & 0xFF, n >> 24) for mode, n in PX4_CUSTOM_MODE.items()}
+    assert decoded == {Mode.ATTITUDE: (7, 0), Mode.ALT_HOLD: (2, 0), Mode.VELOCITY: (3, 0),
+                       Mode.POSITION: (4, 3), Mode.TAKEOFF: (4, 2), Mode.LAND: (4, 6)}
+    for mode, (main, sub) in decoded.items():  # what MAVSDK sends back for each
+        assert requested_mode(main, sub, "px4") == (mode, "")
+        assert custom_mode(mode, "px4") == PX4_CUSTOM_MODE[mode]
+    assert requested_mode(6, 0, "px4") == (None, "OFFBOARD not supported")
+    assert requested_mode(3, 0, "arducopter") == (None, "AUTO not supported")

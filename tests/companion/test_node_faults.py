@@ -57,16 +57,42 @@ def test_one_frame_stamped_far_ahead_is_refused_not_adopted(hover, ahead):
     assert any("Sensor frame refused" in t for t in rig.texts(mark))
 
 
-def test_a_vehicle_stamping_unix_time_is_flown_and_its_telemetry_encodes():
-    """Many autopilots stamp HIGHRES_IMU with UNIX time: ATTITUDE's uint32 time_boot_ms then
-    wraps instead of failing to pack."""
+def bad_imu(rig, time_usec: int, gyro_x: float, acc_z: float = -9.81):
+    return rig.plant_link.mav.highres_imu_encode(time_usec, 0, 0, acc_z, gyro_x, 0, 0, 0.2, 0,
+                                                 0.4, 1013.0, 0, 0, 20.0, 0b111111111)
+
+
+@pytest.mark.parametrize("gyro_x, acc_z", [(math.nan, -9.81), (1e5, -9.81), (0.0, -math.inf),
+                                           (0.0, 1e9)])
+def test_a_frame_no_imu_could_read_is_refused_before_its_time_is_taken(hover, gyro_x, acc_z):
+    """Stamped a few ms ahead of the plant's clock, a garbage IMU taken as the clock made the
+    real frames after it stale (dropped, unanswered) and was flown into the estimators."""
+    rig = hover
+    mark, frames = len(rig.gcs_msgs), rig.node.stats.frames
+    rig.inject(bad_imu(rig, int(rig.ep.t * 1e6) + 15_000, gyro_x, acc_z))
+    assert rig.node.stats.frames == frames  # not flown
+    holds(rig)
+    assert rig.node.stats.stale_frames == 0  # and the real frames were not made stale
+    assert any(t.startswith("Sensor frame refused: ") and ("not finite" in t or "beyond" in t)
+               for t in rig.texts(mark))
+
+
+@pytest.mark.parametrize("t0_us", [4_294_900_000,  # 71.58 min: uint32 µs wraps
+                                   1_766_000_000 * 10**6])  # UNIX time, as many stamp it
+def test_a_vehicle_clock_past_the_uint32_range_is_flown_and_its_telemetry_encodes(t0_us):
+    """SERVO_OUTPUT_RAW's uint32 time_usec wraps after 71.58 min, ATTITUDE's time_boot_ms
+    after 49.7 days: each wraps instead of failing to pack (struct.error killed the node)."""
     with NodeRig() as rig:
-        rig.converge()
-        t0 = 1_766_000_000 * 10**6  # 2025, in µs
+        rig.gcs.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        rig.poll_node()  # the ground station is a peer: it is sent the telemetry
         for k in range(30):
-            rig.inject(imu(rig, t0 + k * 20_000))
-        att = [m for m in rig.gcs_msgs if m.get_type() == "ATTITUDE"]
-        assert rig.node.stats.frames > 0 and att  # no struct.error on the way
+            rig.inject(imu(rig, t0_us + k * 20_000))
+        rig.drain_gcs()
+        assert rig.node.stats.frames >= 25
+        servo = [m for m in rig.gcs_msgs if m.get_type() == "SERVO_OUTPUT_RAW"]
+        assert servo and all(m.time_usec < 2**32 for m in servo)
+        if t0_us < 2**32:  # the frames cross 2³² µs: the times after it wrapped
+            assert any(m.time_usec < 60_000_000 for m in servo)
 
 
 @pytest.mark.parametrize("cells, why", [([65535] * 10, "voltage unknown"),
@@ -79,6 +105,35 @@ def test_a_battery_report_without_a_voltage_is_refused(hover, cells, why):
     holds(rig)
     assert any(f"BATTERY_STATUS refused: battery {why}" in t for t in rig.texts(mark))
     assert rig.node.status(rig.node.now()).battery_v == pytest.approx(v_before, rel=0.05)
+
+
+@pytest.mark.parametrize("millivolts", [1, 3000, 54000])  # the airframe's pack is 3S
+def test_a_battery_report_the_pack_cannot_give_is_refused_and_neither_lands_nor_scales(
+        hover, millivolts):
+    rig = hover
+    v_before = rig.node.status(rig.node.now()).battery_v
+    mark = len(rig.gcs_msgs)
+    rig.inject(rig.plant_link.mav.battery_status_encode(
+        0, 0, 1, 32767, [millivolts] + [65535] * 9, -1, -1, -1, -1))
+    holds(rig)
+    assert any("BATTERY_STATUS refused" in t and "not a 3S pack" in t for t in rig.texts(mark))
+    assert rig.node.status(rig.node.now()).battery_v == pytest.approx(v_before, rel=0.05)
+
+
+def test_a_silent_battery_is_flown_at_the_nominal_voltage_with_a_warning(hover):
+    rig = hover
+    rig.plant.battery.soc = 0.02  # it would read low, and land, if it still reported
+    mark = len(rig.gcs_msgs)
+    encode = rig.ep._encode  # the plant's battery monitor falls silent
+
+    def no_battery(name):
+        return b"" if name == "BATTERY_STATUS" else encode(name)
+
+    rig.ep._encode = no_battery
+    holds(rig, frames=250)  # 5 s
+    assert "Battery reading lost: no voltage compensation" in rig.texts(mark)
+    assert rig.node.status(rig.node.now()).battery_v is None
+    assert rig.node.stack._v_batt is None
 
 
 def test_a_pack_over_65_v_is_read_from_two_cells():

@@ -48,6 +48,9 @@ def _parse(extra: str) -> object:
     ("[[criteria]]\nmetric = \"nowhere.tilt.rms_deg\"\nmax = 1\n", "criteria[0].metric"),
     ("[[criteria]]\nmetric = \"flight.crashed\"\n", "criteria[0].max"),
     ("surprise = 1\n", "initial.surprise"),  # after [initial]: in that table
+    ("[gcs]\nheartbeat_jitter_ms = -1\n", "gcs.heartbeat_jitter_ms"),
+    ("[gcs]\nsticks = false\n[[timeline]]\nt = 0.5\naction = \"pilot\"\nz = 0.5\n",
+     "timeline[0].action"),
 ])
 def test_a_bad_scenario_names_the_file_and_field(extra, field):
     with pytest.raises(ConfigError) as err:
@@ -85,6 +88,14 @@ def test_unknown_companion_parameter_is_named():
     with pytest.raises(ConfigError) as err:
         run_scenario(sc, in_process=True)
     assert err.value.field == "companion.params.NOT_A_PARAM"
+
+
+@pytest.mark.parametrize("value", ["0.0", "9999.0"])
+def test_a_companion_parameter_out_of_its_range_is_named_before_the_flight(value):
+    sc = _parse(f"[companion.params]\nTPD_K_PH = {value}\n")
+    with pytest.raises(ConfigError, match="outside") as err:
+        run_scenario(sc, in_process=True)
+    assert err.value.field == "companion.params.TPD_K_PH"
 
 
 SHORT = """

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import os
 import signal
+import socket
 import time
 from datetime import datetime
 
@@ -42,18 +43,41 @@ def gone_within(pids_of, seconds: float) -> float | None:
 
 
 def test_a_childs_start_up_error_is_printed_and_up_fails_without_a_console(tmp_path):
-    r = mavhil("up", *_ports(), "--latency-ms", "-5", "--log-dir", str(tmp_path))
+    """What no check before the start can find (the plant's truth port taken meanwhile):
+    the plant's own words, and its status."""
+    held = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        held.bind(("127.0.0.1", 0))
+        port = held.getsockname()[1]
+        r = mavhil("up", *_ports(), f"--sitl-arg=--truth=udpin:127.0.0.1:{port}",
+                   "--log-dir", str(tmp_path))
+    finally:
+        held.close()
     assert r.returncode == 2, r.stderr
     assert "mavhil up: sitl stopped with exit status 2; it said:" in r.stderr
-    assert "mavhil sitl: --latency-ms: latency_ms: must be ≥ 0 ms, got -5.0" in r.stderr
+    assert (f"mavhil sitl: udpin:127.0.0.1:{port}: cannot bind UDP 127.0.0.1:{port}: "
+            f"address in use") in r.stderr
     assert "Traceback" not in r.stderr
 
 
+def test_a_bad_value_for_a_child_is_refused_before_anything_starts(tmp_path):
+    r = mavhil("up", *_ports(), "--latency-ms", "-5", "--log-dir", str(tmp_path / "s"))
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1].startswith("mavhil up: argument --latency-ms:")
+    r = mavhil("up", *_ports(), "--sitl-arg=--jitter-ms=-5", "--log-dir", str(tmp_path / "s"))
+    assert r.returncode == 2 and "--jitter-ms" in r.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "s").exists()
+
+
 def test_an_unknown_airframe_is_named_before_anything_starts(tmp_path):
+    """The plant's own words for it (the same reader), before any child starts."""
     r = mavhil("up", *_ports(), "--airframe", "foo", "--log-dir", str(tmp_path / "s"))
     assert r.returncode == 2
-    assert r.stderr.strip().splitlines()[-1].startswith(
-        "mavhil up: foo: airframe: no such preset; choose one of quad-1250")
+    said = r.stderr.strip().splitlines()[-1]
+    assert said.startswith("mavhil up: foo: airframe: no such preset; choose one of quad-1250")
+    plant = mavhil("sitl", "--airframe", "foo", "--duration-s", "1")
+    assert plant.returncode == 2
+    assert said.removeprefix("mavhil up: ") == plant.stderr.strip().removeprefix("mavhil sitl: ")
     assert not (tmp_path / "s").exists()
 
 
@@ -109,3 +133,4 @@ def test_a_signalled_up_leaves_no_child(tmp_path, sig):
         assert took is not None, f"left running: {t.pids()}"
         if sig == signal.SIGTERM:
             t.wait_for(r"mavhil up: stopped \(SIGTERM\)", timeout=5)
+

@@ -306,6 +306,16 @@ class GcsApp(App):
         self._exit_reason: str | None = None  # asked for before the loop ran
         self.attitude_every = 1  # redraw the horizon every n-th tick
 
+    def get_driver_class(self):
+        """Textual's driver for this platform; on Linux the one for a terminal that can close
+        under the console (gcs/terminal.py)."""
+        base = super().get_driver_class()
+        if base.__module__ == "textual.drivers.linux_driver" and base.__name__ == "LinuxDriver":
+            from gcs.terminal import ConsoleDriver
+
+            return ConsoleDriver
+        return base
+
     def get_default_screen(self) -> Screen:
         return FlightScreen()
 

@@ -11,13 +11,15 @@ refuses (``mavhil sitl: argument --rate: …``), a setting or file refused (``Co
 Help: each flag's default is added to its help once (:class:`HelpFormatter`), not where the
 help says its default itself or there is none. Signals: the programs without a terminal UI
 (``SIGNALLED``: the plant, the companion, the scripted flights) take SIGTERM and SIGHUP as a
-Ctrl-C, so a stopped or hung-up program closes its links and logs as on Ctrl-C.
+Ctrl-C, so a stopped or hung-up program closes its links and logs as on Ctrl-C. A module with
+``EXIT_AT_ONCE`` (``mavhil up``) ends the process as soon as its ``run`` returns.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 
@@ -86,6 +88,17 @@ def program_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
     return sub, module
 
 
+def _exit_now(status: int) -> None:
+    """End the process now, its output flushed (a program that has closed what it opened and
+    need not wait for the interpreter's teardown: ``EXIT_AT_ONCE`` in its module)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(status)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="mavhil",
@@ -115,7 +128,10 @@ def main(argv: list[str] | None = None) -> int:
         for sig in (signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, _interrupt)
     try:
-        return int(module.run(args) or 0)
+        status = int(module.run(args) or 0)
+        if getattr(module, "EXIT_AT_ONCE", False):
+            _exit_now(status)
+        return status
     except UsageError as exc:  # a child's command line, checked before it starts (mavhil up)
         print(f"mavhil {name}: {exc}", file=sys.stderr)
         return 2

@@ -18,7 +18,10 @@ then SIGKILL, each with a deadline), and the reason printed. Each child runs in 
 (a Ctrl-C is ``up``'s to pass on) and is told by the kernel to stop if ``up`` dies
 (``PR_SET_PDEATHSIG``, Linux), so not even a ``kill -9`` of ``up`` leaves one running; the
 children turn SIGTERM and SIGHUP into their Ctrl-C path (testbed/cli.py), so they close their
-links and logs.
+links and logs. Once they have stopped and its own files are closed, ``up`` ends at once
+(``EXIT_AT_ONCE``: the interpreter's teardown of Textual and pymavlink, 0.5–1 s of freeing
+objects, is skipped), with 128 + the signal's number after a signal; a closed terminal's
+EIO on its last words is no error.
 Ports, all on 127.0.0.1: the vehicle link on ``--vehicle-port`` (14540), the console on
 ``--gcs-port`` (14551), and a second ground-station link for another tool on
 ``--gcs-extra-port`` (14550): the companion sends its telemetry there too, where
@@ -93,6 +96,8 @@ __all__ = ["add_arguments", "run", "Children", "companion_choice", "check_ports"
            "wait_for_flight", "STARTUP_S", "signing_key", "child_commands", "signed",
            "preflight"]
 
+#: testbed/cli.py ends the process at once after ``run`` returns (module docstring)
+EXIT_AT_ONCE = True
 HOST = "127.0.0.1"
 QGC_PORT = 14550  # where QGroundControl listens by default
 STARTUP_S = 20.0  # s, at most, for the children's telemetry to reach the console
@@ -291,12 +296,20 @@ def wait_for_flight(children: "Children", link, timeout_s: float = STARTUP_S,
     return children.exited()
 
 
+def _say(text: str) -> None:
+    """A line on stderr, or nothing once the terminal has gone (closed: writes fail, EIO)."""
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except OSError:
+        pass
+
+
 def _child_failed(children: "Children", name: str, code: int) -> int:
     """Print what a child that stopped on an error said; the status ``up`` exits with."""
-    print(f"mavhil up: {name} stopped with exit status {code}; it said:", file=sys.stderr)
+    _say(f"mavhil up: {name} stopped with exit status {code}; it said:")
     for line in children.said(name) or ["(nothing)"]:
-        print(f"  {line}", file=sys.stderr)
-    print(f"mavhil up: its log is {children.log_dir / (name + '.log')}", file=sys.stderr)
+        _say(f"  {line}")
+    _say(f"mavhil up: its log is {children.log_dir / (name + '.log')}")
     return code if code > 0 else 1
 
 
@@ -505,7 +518,7 @@ def run(args: argparse.Namespace) -> int:
         if link is not None:
             link.close()
     gone = children.exited()
-    print(f"mavhil up: stopped ({reason}); session folder {log_dir}", file=sys.stderr)
+    _say(f"mavhil up: stopped ({reason}); session folder {log_dir}")
     if gone is not None and gone[1] not in (0, -signal.SIGINT, -signal.SIGTERM) \
             and status == 1 and reason.startswith(gone[0]):
         return _child_failed(children, *gone)

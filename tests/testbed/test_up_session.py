@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
+import select
 import signal
 import socket
 import time
@@ -134,3 +136,45 @@ def test_a_signalled_up_leaves_no_child(tmp_path, sig):
         if sig == signal.SIGTERM:
             t.wait_for(r"mavhil up: stopped \(SIGTERM\)", timeout=5)
 
+
+def test_a_closed_terminal_ends_up_at_once_with_the_hang_up_status(tmp_path):
+    """The terminal closes (its master side, as a terminal window does): up's last words
+    could not be written (EIO) and ended it on a traceback, status 1, after a second of the
+    interpreter's teardown. It exits 129 (SIGHUP), its children stopped, within 2 s."""
+    import pty
+    import subprocess
+    import sys
+
+    from tmux_pilot import stack_pids
+
+    master, slave = pty.openpty()
+    env = dict(os.environ, MAVLINK20="1", TERM="xterm-256color")
+    proc = subprocess.Popen([sys.executable, "-m", "testbed.cli", "up", *_ports(),
+                             "--log-dir", str(tmp_path)], stdin=slave, stdout=slave,
+                            stderr=slave, env=env, start_new_session=True,
+                            preexec_fn=lambda: __import__("fcntl").ioctl(
+                                0, __import__("termios").TIOCSCTTY, 0))
+    os.close(slave)
+    try:
+        ok = re.compile(rb"GCS (\x1b\[[0-9;]*m)*OK")  # the link panel, styled
+        seen = b""
+        end = time.monotonic() + 60.0
+        while not ok.search(seen) and time.monotonic() < end and proc.poll() is None:
+            r, _, _ = select.select([master], [], [], 0.2)
+            if r:
+                seen = (seen + os.read(master, 65536))[-200000:]
+        assert ok.search(seen), seen[-2000:]
+        assert len(stack_pids(str(tmp_path))) == 3
+        os.close(master)  # the terminal goes: SIGHUP to up, EIO on what it writes
+        master = None
+        proc.wait(10.0)
+        assert proc.returncode == 128 + signal.SIGHUP
+        assert gone_within(lambda: stack_pids(str(tmp_path)), 2.0) is not None
+    finally:
+        if master is not None:
+            os.close(master)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in stack_pids(str(tmp_path)):
+            os.kill(pid, signal.SIGKILL)

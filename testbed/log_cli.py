@@ -19,6 +19,7 @@ import math
 from pathlib import Path
 
 import mavhil  # noqa: F401  (MAVLINK20 before pymavlink)
+from mavhil.dialect import DIALECT
 from mavhil.errors import ConfigError
 from testbed.fly_cli import require_matplotlib
 from testbed.plots import legend_outside, mark_times, readable_axis
@@ -37,15 +38,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def read_tlog(path: str | Path) -> list[tuple[float, object]]:
-    """The (receive time s, message) pairs of a tlog; ConfigError when it cannot be read or
-    holds no MAVLink message."""
+    """The (receive time s, message) pairs of a tlog, read in the dialect the links speak
+    (mavhil/dialect.py); ConfigError when it cannot be read or holds no MAVLink message."""
     from pymavlink import mavutil
 
     path = Path(path)
     if not path.is_file():
         raise ConfigError(str(path), "tlog", "no such tlog")
     try:
-        log = mavutil.mavlink_connection(str(path), dialect="common", notimestamps=False,
+        log = mavutil.mavlink_connection(str(path), dialect=DIALECT, notimestamps=False,
                                          robust_parsing=True)
     except OSError as exc:
         raise ConfigError(str(path), "tlog", f"cannot read: {exc}") from None

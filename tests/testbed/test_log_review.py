@@ -146,3 +146,21 @@ def test_a_touchdown_read_by_the_range_finder(tmp_path, descent, kind):
     r = review(read_tlog(path))
     assert [e["kind"] for e in r.events] == ["takeoff", kind]
     assert r.events[-1]["speed"] == pytest.approx(descent, abs=0.4 if kind == "landing" else 1.5)
+
+
+def test_the_companions_standard_modes_messages_are_read_not_lost(tmp_path):
+    """The companion sends CURRENT_MODE (the development dialect every link speaks): read in
+    common, each was a packet from 0/0 and a gap in the vehicle's sequence (a session's
+    console.tlog: 63 packets from 0/0, 0.66 % loss of a clean link)."""
+    from pymavlink.dialects.v20 import development
+
+    path = tmp_path / "console.tlog"
+    w = TlogWriter(path)
+    w.mav = development.MAVLink(None, srcSystem=1, srcComponent=1)
+    for k in range(20):
+        beat(w, 0.1 * k, False, ALT_HOLD)
+        w.put(0.1 * k + 0.05, "current_mode", 0, ALT_HOLD, ALT_HOLD)
+    w.close()
+    r = review(read_tlog(path))
+    assert list(r.senders) == ["1/1"]
+    assert r.senders["1/1"]["packets"] == 40 and r.senders["1/1"]["lost"] == 0

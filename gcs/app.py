@@ -197,6 +197,12 @@ class HelpScreen(Modal):
     def compose(self) -> ComposeResult:
         yield Static(HELP, id="help")
 
+    def take_key(self, key: str) -> bool:
+        if key in ("escape", "question_mark"):
+            self.close(None)
+            return True
+        return False
+
 
 class ConfirmArm(Modal):
     """Press y to arm; anything else cancels (SPACE is the emergency stop, taken by the app
@@ -208,6 +214,12 @@ class ConfirmArm(Modal):
     def on_key(self, event) -> None:
         event.stop()
         self.close(event.key == "y")
+
+    def take_key(self, key: str) -> bool:
+        if key in ("ctrl+q", "ctrl+c"):
+            return False  # quit stays quit
+        self.close(key == "y")
+        return True
 
 
 class ModePicker(Modal):
@@ -247,6 +259,19 @@ class ModePicker(Modal):
 
     def action_cancel(self) -> None:
         self.close(None)
+
+    def take_key(self, key: str) -> bool:
+        keys = list(self.modes)
+        if key.isdigit() and 1 <= int(key) <= len(keys):
+            self.close(keys[int(key) - 1])
+        elif key == "escape":
+            self.close(None)
+        elif key == "enter":
+            picked = self.query_one(OptionList).highlighted
+            self.close(keys[picked] if picked is not None and picked < len(keys) else None)
+        else:
+            return False
+        return True
 
 
 class GcsApp(App):
@@ -366,6 +391,10 @@ class GcsApp(App):
             event.stop()
             event.prevent_default()
             self.action_emergency_stop()
+            return
+        if isinstance(event, events.Key) and isinstance(self.screen, Modal) \
+                and self.screen.take_key(event.key):
+            event.stop()  # it closed the modal, now: the next key goes to the screen under it
             return
         await super().on_event(event)
 

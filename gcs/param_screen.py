@@ -69,7 +69,12 @@ class ValueCheck(Validator):
 class Modal(ModalScreen):
     """A modal screen that closes once: ``close(result)`` dismisses it only while it is the
     screen on top and not closed yet, so a second key that was already on its way (two quick
-    escapes, a double enter) does nothing rather than close what lies under it."""
+    escapes, a double enter) does nothing rather than close what lies under it.
+
+    The keys that close it are taken by the app as they come (``take_key``, called before the
+    app hands a key to the screen): a key queued for a modal arrives after the one that closed
+    it, so "y" then "p" typed quickly lost the "p" to the closing confirmation; taken by the
+    app, the "y" closes it at once and the "p" goes to the screen under it."""
 
     _dismissed = False  # (not _closed: that is the message pump's own)
 
@@ -81,6 +86,10 @@ class Modal(ModalScreen):
 
     def action_close(self) -> None:
         self.close(None)
+
+    def take_key(self, key: str) -> bool:
+        """True when ``key`` closed this modal (the app then hands it to no one)."""
+        return False
 
 
 class FilePrompt(Modal):
@@ -103,6 +112,15 @@ class FilePrompt(Modal):
 
     def action_cancel(self) -> None:
         self.close(None)
+
+    def take_key(self, key: str) -> bool:
+        if key == "escape":
+            self.close(None)
+        elif key == "enter":
+            self.close(self.query_one("#file-path", Input).value.strip() or None)
+        else:
+            return False
+        return True
 
 
 class ParamScreen(Screen):

@@ -416,3 +416,28 @@ async def test_a_burst_of_closing_keys_never_closes_the_flight_screen(peer, plac
         assert app.is_running and app.return_code is None
         assert isinstance(app.screen, (FlightScreen, ParamScreen))
         assert len(app.screen_stack) >= 1
+
+
+@pytest.mark.parametrize("place,keys,sent", [
+    ("arm confirm", ("y", "p"), "arm"),
+    ("mode picker", ("2", "p"), "mode"),
+    ("help", ("escape", "p"), None),
+])
+async def test_the_key_after_the_one_that_closes_a_modal_goes_to_the_screen_under_it(
+        peer, place, keys, sent):
+    """"y" then "p" typed quickly: the "p" reached the closing confirmation and was lost (the
+    parameter screen never opened)."""
+    app = make_app(peer)
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: bool(peer.conn.clients), peer)
+        peer.heartbeat(False, ALT_HOLD)
+        await until(pilot, lambda: app.telemetry.have_heartbeat, peer)
+        await go_to(place, pilot, app, peer)
+        burst(app, *keys)
+        await until(pilot, lambda: isinstance(app.screen, ParamScreen), peer)
+        if sent == "arm":
+            await until(pilot, lambda: any(m.command == 400 and m.param1 == 1
+                                           for m in peer.of("COMMAND_LONG")), peer)
+        elif sent == "mode":
+            await until(pilot, lambda: bool(peer.of("SET_MODE") or [
+                m for m in peer.of("COMMAND_LONG") if m.command == 176]), peer)

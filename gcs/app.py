@@ -266,10 +266,7 @@ class ModePicker(Modal):
             self.close(keys[int(key) - 1])
         elif key == "escape":
             self.close(None)
-        elif key == "enter":
-            picked = self.query_one(OptionList).highlighted
-            self.close(keys[picked] if picked is not None and picked < len(keys) else None)
-        else:
+        else:  # enter stays the list's: arrows typed before it may not have moved it yet
             return False
         return True
 

@@ -74,7 +74,9 @@ class Modal(ModalScreen):
     The keys that close it are taken by the app as they come (``take_key``, called before the
     app hands a key to the screen): a key queued for a modal arrives after the one that closed
     it, so "y" then "p" typed quickly lost the "p" to the closing confirmation; taken by the
-    app, the "y" closes it at once and the "p" goes to the screen under it."""
+    app, the "y" closes it at once and the "p" goes to the screen under it. Only keys whose
+    meaning needs no widget's state are taken (not enter in a list or a field: what was typed
+    before it may still be on its way there)."""
 
     _dismissed = False  # (not _closed: that is the message pump's own)
 
@@ -114,13 +116,10 @@ class FilePrompt(Modal):
         self.close(None)
 
     def take_key(self, key: str) -> bool:
-        if key == "escape":
+        if key == "escape":  # (enter stays the field's: it submits what it holds by then)
             self.close(None)
-        elif key == "enter":
-            self.close(self.query_one("#file-path", Input).value.strip() or None)
-        else:
-            return False
-        return True
+            return True
+        return False
 
 
 class ParamScreen(Screen):

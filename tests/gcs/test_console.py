@@ -391,10 +391,14 @@ def test_an_error_that_ends_the_console_is_a_failure(monkeypatch):
 
 # ------------------------------------------------------------------ keys that come in bursts
 def burst(app, *keys: str) -> None:
-    """Keys queued at once, as a terminal delivers a fast typist's or a script's: each is
-    handled after the one before it has changed the screen."""
+    """Keys queued at once, as a terminal delivers a fast typist's or a script's (a key name,
+    or a character: "a", ".", "_")."""
+    from textual.keys import _character_to_key
+
     for key in keys:
-        app.post_message(events.Key(key, None))
+        char = key if len(key) == 1 else {"slash": "/", "full_stop": "."}.get(key)
+        name = _character_to_key(key) if len(key) == 1 and not key.isalnum() else key
+        app.post_message(events.Key(name, char))
 
 
 @pytest.mark.parametrize("place,keys", [
@@ -441,3 +445,4 @@ async def test_the_key_after_the_one_that_closes_a_modal_goes_to_the_screen_unde
         elif sent == "mode":
             await until(pilot, lambda: bool(peer.of("SET_MODE") or [
                 m for m in peer.of("COMMAND_LONG") if m.command == 176]), peer)
+

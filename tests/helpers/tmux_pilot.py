@@ -2,7 +2,8 @@
 keys sent with ``tmux send-keys``, the screen read with ``tmux capture-pane -p``.
 
 ``TmuxUp`` uses its own tmux server (``-L``, a socket of its own), free loopback ports and its
-own session folder, so it neither sees nor disturbs another tmux or stack; ``close()`` kills the
+own session folder (its signing key there too: ``XDG_CONFIG_HOME``), so it neither sees nor
+disturbs another tmux or stack, nor the user's configuration; ``close()`` kills the
 session and the server and then, by pid, any process still holding the session folder in its
 command line (each of the stack's programs does), so nothing outlives it even on failure.
 Every wait is bounded. Used by tests/testbed/test_up_tmux.py and bench/console_tmux.py.
@@ -61,13 +62,17 @@ class TmuxUp:
     """``mavhil up`` in tmux (module docstring)."""
 
     def __init__(self, folder: Path, width: int = 80, height: int = 24, *up_args: str,
-                 python: str = sys.executable):
+                 python: str = sys.executable, pace_s: float = 0.15):
+        self.pace_s = pace_s  # a person's pause after each key or text (a focus change
+        # takes effect after the keys already queued, as for a person typing ahead)
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.server = f"mavhil-{os.getpid()}-{id(self) & 0xFFFF}"
         self.session = "up"
         vehicle, console = free_udp_ports(2)
-        env = f"cd {os.getcwd()} && MAVLINK20=1 exec {python} -m testbed.cli up"
+        # the signing key made in the session folder, never in the user's config folder
+        env = (f"cd {os.getcwd()} && MAVLINK20=1 XDG_CONFIG_HOME={self.folder / 'config'} "
+               f"exec {python} -m testbed.cli up")
         argv = ["--vehicle-port", str(vehicle), "--gcs-port", str(console),
                 "--gcs-extra-port", "0", "--log-dir", str(self.folder), *up_args]
         self.command = f"{env} {' '.join(argv)}"
@@ -85,17 +90,21 @@ class TmuxUp:
     def screen(self) -> str:
         return self._tmux("capture-pane", "-p", "-t", self.session)
 
-    def keys(self, *keys: str) -> None:
+    def keys(self, *keys: str, pace: bool = True) -> None:
         """tmux key names ("p", "Escape", "Space", "C-a", "Enter")."""
         self._tmux("send-keys", "-t", self.session, *keys)
+        if pace:
+            time.sleep(self.pace_s)
 
     def type(self, text: str) -> None:
         self._tmux("send-keys", "-t", self.session, "-l", text)
+        time.sleep(self.pace_s)
 
     def paste(self, text: str) -> None:
         """As a terminal pastes (bracketed paste, when the program asked for it)."""
         self._tmux("set-buffer", "--", text)
         self._tmux("paste-buffer", "-p", "-t", self.session)
+        time.sleep(self.pace_s)
 
     def wait_for(self, pattern: str, timeout: float = 20.0, every: float = 0.1) -> re.Match:
         """The first match of the regex ``pattern`` on the screen, waiting at most

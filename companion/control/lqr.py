@@ -14,6 +14,13 @@ The gain minimises ``∫ (xᵀ Q x + Mᵀ R M) dt`` with ``Q = diag(q_angle, q_r
 through. For a double integrator ``ẍ = u/I`` with weights q₁, q₂, r the gains have the closed
 form ``k₁ = √(q₁/r)``, ``k₂ = √(q₂/r + 2 I k₁)`` (tested against :func:`lqr_gain`).
 Units: q_angle 1/rad², q_rate s²/rad², r 1/(N·m)².
+
+The same weights on another inertia give another bandwidth (``ωn = √(k₁/I)``, so fixed ``r`` on
+an inertia 11× smaller is √11 × faster). Written in the angular acceleration ``α = J⁻¹ M`` the
+cost's input term is ``αᵀ (J R J) α`` and the model ``ẋ = A x + [0; I₃] α`` has no inertia in
+it: the weights ``r_i = r_ref,i (J_ref,i / J_i)²`` keep ``J R J`` and so the gain on α, the
+closed-loop poles and every step-response figure the same on every airframe, with
+``K = J K_α`` (:meth:`LqrGains.for_inertia`; J_ref: the inertia the weights were tuned on).
 """
 
 from __future__ import annotations
@@ -28,9 +35,13 @@ from companion.control.base import AttitudeSetpoint, LawBase, Wrench
 from companion.estimate import Estimate
 from mavhil.geometry import quat_error, quat_log
 
-__all__ = ["LqrGains", "LqrController", "lqr_gain", "hover_attitude_model", "for_airframe"]
+__all__ = ["LqrGains", "LqrController", "lqr_gain", "hover_attitude_model", "for_airframe",
+           "TUNED_INERTIA"]
 
 Vec3 = tuple[float, float, float]
+
+#: kg·m², the inertia (quad-1250's) the bundled weights were tuned on
+TUNED_INERTIA: Vec3 = (0.0232, 0.0232, 0.0468)
 
 
 @dataclass(frozen=True)
@@ -39,6 +50,16 @@ class LqrGains:
     q_angle: Vec3 = (1.0, 1.0, 0.5)  # 1/rad²
     q_rate: Vec3 = (0.04, 0.04, 0.1)  # s²/rad²
     r: Vec3 = (3.0, 3.0, 2.0)  # 1/(N·m)²
+
+    @staticmethod
+    def for_inertia(inertia: Vec3, q_angle: Vec3 = (1.0, 1.0, 0.5),
+                    q_rate: Vec3 = (0.04, 0.04, 0.1), r_ref: Vec3 = (3.0, 3.0, 2.0),
+                    inertia_ref: Vec3 = TUNED_INERTIA) -> "LqrGains":
+        """Weights with the closed loop that ``(q_angle, q_rate, r_ref)`` give on ``inertia_ref``
+        (kg·m²), for a body of ``inertia``: ``r_i = r_ref,i (J_ref,i / J_i)²`` (module
+        docstring)."""
+        r = tuple(rr * (jr / j) ** 2 for rr, jr, j in zip(r_ref, inertia_ref, inertia))
+        return LqrGains(inertia=tuple(inertia), q_angle=q_angle, q_rate=q_rate, r=r)
 
 
 def lqr_gain(a, b, q, r) -> np.ndarray:
@@ -84,6 +105,8 @@ class LqrController(LawBase):
 
 
 def for_airframe(airframe) -> LqrController:
-    """The bundled ``lqr`` law: q_angle = 1, q_rate = 0.0075 (r = 3) on the airframe's inertia
-    (tuned as companion/registry.py says; grid q_angle 0.25–2 × q_rate 0.0025–0.03, 0.66 s)."""
-    return LqrController(LqrGains(inertia=airframe.inertia, q_rate=(0.0075, 0.0075, 0.1)))
+    """The bundled ``lqr`` law: q_angle = 1, q_rate = 0.0075 with r = 3 on quad-1250's inertia
+    (tuned as companion/registry.py says; grid q_angle 0.25–2 × q_rate 0.0025–0.03, 0.66 s),
+    ``r`` scaled to the airframe's inertia so every airframe has that closed loop (ωn ≈ 5 rad/s,
+    ζ ≈ 0.74 on roll and pitch)."""
+    return LqrController(LqrGains.for_inertia(airframe.inertia, q_rate=(0.0075, 0.0075, 0.1)))

@@ -201,6 +201,28 @@ def test_lqr_double_integrator_closed_form(inertia):
     np.testing.assert_allclose(k[0], (k1, math.sqrt(q2 / r + 2 * inertia * k1)), rtol=1e-9)
 
 
+def test_lqr_bundled_weights_give_every_airframe_the_same_closed_loop():
+    """Issue 16: fixed r gave quad-650 (inertia 11× smaller) poles at −15…−131 rad/s, which its
+    178 ms motors cannot follow; scaled by (J_ref/J)² every airframe has quad-1250's poles."""
+    from companion.control.lqr import for_airframe, hover_attitude_model
+    from mavhil.airframe import airframe_names, load_airframe
+    poles = {}
+    for name in airframe_names():
+        af = load_airframe(name)
+        if af.tilting:
+            continue
+        law = for_airframe(af)
+        a, b = hover_attitude_model(af.inertia)
+        ev = np.linalg.eigvals(a - b @ law.K)
+        poles[name] = np.array(sorted(ev, key=lambda z: (round(z.real, 6), round(z.imag, 6))))
+    assert {"quad-1250", "quad-650", "quad-offboard"} <= set(poles)
+    for name, p in poles.items():
+        np.testing.assert_allclose(p, poles["quad-1250"], rtol=1e-6, err_msg=name)
+    pair = [z for z in poles["quad-1250"] if z.imag > 0.0]  # roll and pitch
+    assert abs(pair[0]) == pytest.approx(5.0, abs=0.1)
+    assert for_airframe(load_airframe("quad-1250")).gains.r == (3.0, 3.0, 2.0)  # as tuned
+
+
 def test_lqr_controller_uses_that_gain():
     g = LqrGains()
     c = LqrController(g)

@@ -1,7 +1,8 @@
-"""Navigation EKF: position, velocity, attitude, gyro and accelerometer bias, barometer offset.
+"""Navigation EKF: position, velocity, attitude, gyro and accelerometer bias, barometer offset,
+GPS height error.
 
-State (17): ``x = [p_w (3, m NED), v_w (3, m/s NED), q_wb (4), b_g (3, rad/s body),
-b_a (3, m/s² body), b_baro (1, m)]``. filterpy's ExtendedKalmanFilter holds x and P; the model
+State (18): ``x = [p_w (3, m NED), v_w (3, m/s NED), q_wb (4), b_g (3, rad/s body),
+b_a (3, m/s² body), b_baro (1, m), b_gz (1, m NED down)]``. filterpy's ExtendedKalmanFilter holds x and P; the model
 (the disturbance study's EKF, pid-ekf-disturbance-noise.txt eqs. 11–19, on a strapdown model):
 
 - predict with the IMU as input, ``u = f_b − b_a``, ``a_w = R(q) u + g``:
@@ -11,9 +12,17 @@ b_a (3, m/s² body), b_baro (1, m)]``. filterpy's ExtendedKalmanFilter holds x a
   delay later): the innovation is taken against the state buffered at that time,
   ``y = z − [p, v](t_meas)``, and applied to the current state (the usual delayed-fusion
   approximation: P and H of now).
-- barometer ``h_b = −p_z + b_baro`` (so GPS and range finder calibrate it; its reference is
-  the first pressure, taken to be at the initial altitude ``−p0_z``); range finder over
-  flat ground ``d R₂₂ = −p_z`` inside its valid range.
+- height is led by the barometer, as PX4's EKF2 does by default (``EKF2_HGT_REF`` baro, the
+  other height sources each converging to it through a bias estimate of their own,
+  ``EKF2_HGT_BIAS_NSD``). The barometer ``h_b = −p_z + b_baro``: its reference is the first
+  pressure, taken to be at the initial altitude ``−p0_z``; its offset ``b_baro`` (that first
+  sample's noise, then a slow drift ``baro_walk``) is observed by the range finder alone, which
+  over flat ground measures the height itself, ``d R₂₂ = −p_z``, inside its valid range. The
+  GPS height error wanders (≈ 1 m over minutes): fused as white noise on p_z it took the height
+  with it (ALT_HOLD settled 2.5 m off its target), so the GPS down position is
+  ``p_z + b_gz + w``, ``w`` the receiver's white noise (``gps_hgt_noise``) and ``b_gz`` a random
+  walk (``gps_hgt_walk``) that GPS minus barometer observes; the GPS down speed, white, is
+  fused as it is.
 - multirotor drag model on the accelerometer x/y: thrust is along body z, so
   ``f_xy = −(k_d/m) (R(q)ᵀ v)_xy + b_a,xy``; it makes velocity and tilt observable between GPS
   fixes (and through a GPS dropout) instead of assuming ``f ≈ −g``.
@@ -47,9 +56,9 @@ from mavhil.measurements import SensorFrame
 
 __all__ = ["NavEkfConfig", "NavEkf", "for_airframe", "f_nav", "F_nav", "h_drag", "H_drag"]
 
-N = 17
-P_, V_, Q_, BG, BA, BB = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), \
-    slice(13, 16), 16
+N = 18
+P_, V_, Q_, BG, BA, BB, BGZ = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), \
+    slice(13, 16), 16, 17
 _CONJ = np.diag([1.0, -1.0, -1.0, -1.0])
 
 
@@ -116,13 +125,15 @@ class NavEkfConfig:
     accel_noise: float = 0.15  # m/s² per sample
     gyro_bias_walk: float = 2e-4  # rad/s/√s
     accel_bias_walk: float = 2e-3  # m/s²/√s
-    baro_walk: float = 0.05  # m/√s
+    baro_walk: float = 0.005  # m/√s, barometer offset drift (weather: ≈ 1 hPa an hour)
+    gps_hgt_walk: float = 0.15  # m/√s, drive of the GPS height error's random walk
     drag_c: float = 0.25  # k_d / m, 1/s (0 disables the drag measurement)
     drag_noise: float = 0.3  # m/s², model error of the drag measurement
     mag_heading_noise: float = 0.03  # rad
     baro_noise: float = 0.15  # m
     range_noise: float = 0.03  # m
     gps_pos_floor: float = 0.3  # m, lower bound on the GPS 1σ
+    gps_hgt_noise: float = 0.5  # m, white part of the GPS height error (1σ)
     gps_vel_noise: float = 0.1  # m/s
     gate_p: float = 0.9999
     mag_w: tuple[float, float, float] = DEFAULT_MAG_NED
@@ -133,6 +144,8 @@ class NavEkfConfig:
     p0_att: float = 0.02  # per quaternion component (≈ 2.3°): start from a levelled attitude
     p0_gyro_bias: float = 0.02
     p0_accel_bias: float = 0.1
+    p0_baro: float = 0.15  # m, the barometer offset's spread at the start: one sample's noise
+    p0_gps_hgt: float = 1.0  # m, the GPS height error's spread at the start
     realign_s: float = 1.0  # s of continuous rejection (unaccelerated) before re-levelling
     gravity: float = GRAVITY
     history_s: float = 1.0  # s of state history for delayed GPS
@@ -156,7 +169,8 @@ class NavEkf:
         x[Q_] = c.q0
         ekf.x = x.reshape(N, 1)
         ekf.P = np.diag([c.p0_pos ** 2] * 3 + [c.p0_vel ** 2] * 3 + [c.p0_att ** 2] * 4
-                        + [c.p0_gyro_bias ** 2] * 3 + [c.p0_accel_bias ** 2] * 3 + [1.0])
+                        + [c.p0_gyro_bias ** 2] * 3 + [c.p0_accel_bias ** 2] * 3
+                        + [c.p0_baro ** 2, c.p0_gps_hgt ** 2])
         self._ekf = ekf
         self._t = 0.0
         self._omega = (0.0, 0.0, 0.0)
@@ -214,6 +228,7 @@ class NavEkf:
         Q[BG, BG] = np.eye(3) * c.gyro_bias_walk ** 2 * dt
         Q[BA, BA] = np.eye(3) * c.accel_bias_walk ** 2 * dt
         Q[BB, BB] = c.baro_walk ** 2 * dt
+        Q[BGZ, BGZ] = c.gps_hgt_walk ** 2 * dt
         ekf.P = F @ ekf.P @ F.T + Q
         self._set_x(xn)
         self._omega = (gyro[0] - xn[10], gyro[1] - xn[11], gyro[2] - xn[12])
@@ -288,7 +303,7 @@ class NavEkf:
                                np.array([[c.mag_heading_noise ** 2]]), self._gates[1], True))
             else:
                 self._rejected += 1
-        # barometer
+        # barometer, the height reference
         b = frame.baro
         if b is not None:
             hb = self._baro.height(b.pressure)
@@ -325,15 +340,18 @@ class NavEkf:
                 if past is not None:
                     self._last_gps_t = gps.t
                     sp = max(c.gps_pos_floor, gps.h_acc)
-                    sv = max(c.gps_pos_floor, gps.v_acc)
+                    sv = c.gps_hgt_noise  # its wander is the state b_gz
                     # a NaN down speed (GPS_RAW_INT carries none) leaves that row out
                     rows = 6 if math.isfinite(gps.v_w[2]) else 5
                     H = np.zeros((rows, N))
                     H[:, :rows] = np.eye(6)[:rows, :rows]
+                    H[2, BGZ] = 1.0
                     z = np.array([*gps.p_w, *gps.v_w][:rows])
+                    hx = np.concatenate(past)[:rows]
+                    hx[2] += x[BGZ]
                     R = np.diag(([sp * sp, sp * sp, sv * sv] + [c.gps_vel_noise ** 2] * 3)[:rows])
                     gps_block = len(blocks)
-                    blocks.append((z, H, np.concatenate(past)[:rows], R, self._gates[rows], False))
+                    blocks.append((z, H, hx, R, self._gates[rows], False))
             elif not gps.fix or not (finite(gps.p_w) and finite(gps.v_w[:2])):
                 self._rejected += 1
         ok = self._fuse(blocks)

@@ -7,7 +7,7 @@ import pytest
 
 from companion.estimators.ekf_attitude import (AttitudeEkf, AttitudeEkfConfig, F_att, H_dir,
                                                H_yaw, f_att, h_dir, h_yaw, quat_exp_jacobian)
-from companion.estimators.ekf_nav import F_nav, H_drag, f_nav, h_drag
+from companion.estimators.ekf_nav import N as NAV_N, F_nav, H_drag, f_nav, h_drag
 from mavhil.geometry import IDENTITY, euler_to_quat, quat_exp, quat_normalize, quat_rotate_inv
 
 
@@ -62,7 +62,7 @@ def test_h_dir_is_world_to_body():
 @pytest.mark.parametrize("seed", [3, 4, 5])
 def test_nav_f_and_drag_jacobians(seed):
     rng = np.random.default_rng(seed)
-    x = rng.normal(size=17)
+    x = rng.normal(size=NAV_N)
     x[6:10] = quat_normalize(rng.normal(size=4))
     x[10:16] *= 0.05
     gyro, accel, dt = tuple(rng.normal(size=3)), (0.3, -0.2, -9.7), 0.02
@@ -73,7 +73,7 @@ def test_nav_f_and_drag_jacobians(seed):
 
 
 def test_nav_f_free_fall_and_hover():
-    x = np.zeros(17)
+    x = np.zeros(NAV_N)
     x[6:10] = IDENTITY
     # hovering: f = −g, nothing moves
     xn = f_nav(x, (0.0, 0.0, 0.0), (0.0, 0.0, -9.80665), 0.1)

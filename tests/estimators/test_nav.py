@@ -161,3 +161,24 @@ def test_does_not_depend_on_the_sign_of_its_quaternion():
         sign = 1.0 if np.dot(ea.q_wb, eb.q_wb) >= 0 else -1.0
         np.testing.assert_allclose(ea.q_wb, sign * np.asarray(eb.q_wb), atol=1e-9)
         np.testing.assert_allclose(ea.p_w, eb.p_w, atol=1e-9)
+
+
+def test_height_is_led_by_the_barometer_not_the_gps_wander():
+    """Issue 16: the GPS height error wanders (a random walk, metres over minutes); fused as
+    white noise on the height it took the height along (baro offset calibrated by GPS). Led by
+    the barometer, with the GPS height error a state of its own, a 3 m wander in 30 s moves the
+    height by centimetres, and the filter's estimate of that error follows it."""
+    frames, truth = fly(30.0, hover_profile, Noise(), seed=23)
+
+    def wander(i, fr):  # +0.1 m/s down: the GPS says the vehicle sinks 3 m in 30 s
+        if fr.gps is None:
+            return fr
+        g = fr.gps
+        return dataclasses.replace(fr, gps=dataclasses.replace(
+            g, p_w=(g.p_w[0], g.p_w[1], g.p_w[2] + 0.1 * g.t)))
+
+    est = make(truth)
+    e, _ = run(est, frames, truth, inject=wander)
+    assert abs(e.altitude + truth[-1].p_w[2]) < 0.15
+    from companion.estimators.ekf_nav import BGZ
+    assert est.x[BGZ] == pytest.approx(3.0, abs=0.6)

@@ -52,3 +52,31 @@ def test_lqr_takes_off_and_steps_roll_on_every_airframe(airframe, estimator):
     assert rep["flight"]["max_tilt_deg"] < 15.0
     roll = rep["segments"]["roll"]["tilt"]
     assert roll["settling_time_s"] < 0.6 and roll["overshoot_pct"] < 20.0
+
+
+# ------------------------------------- 2. the navigation EKF's height with the GPS wander on
+
+NAV_ALT_HOLD = """
+duration_s = 10.0
+seed = {seed}
+[vehicle]
+airframe = "quad-1250"
+sensors = "realistic"
+gps_walk = true
+[companion]
+estimator = "nav"
+controller = "{controller}"
+[[timeline]]
+t = 2.0
+action = "takeoff"
+altitude = 5.0
+name = "climb"
+"""
+
+
+@pytest.mark.parametrize("seed, controller", [(5, "quaternion"), (5, "pid"), (2, "quaternion")])
+def test_alt_hold_on_the_nav_ekf_settles_on_target_with_the_gps_wander(seed, controller):
+    """The nav EKF calibrated its barometer by GPS height: seed 5 settled 2.31 m above the 5 m
+    target. Led by the barometer (the GPS height error a state of its own) it is within 5 cm."""
+    alt = fly(NAV_ALT_HOLD.format(seed=seed, controller=controller))["segments"]["climb"]["altitude"]
+    assert abs(alt["steady_state_error_m"]) < 0.05

@@ -23,6 +23,14 @@ measurement time: over a baseline ``[t1, t2]`` the velocity change predicted fro
 accelerometer, ``F + g Δt`` with ``F = ∫ R̂ f dt``, differs from GPS by ``e = δθ × F`` for a
 world attitude error δθ, so ``δθ⊥ = F × e / |F|²``. ``accel_model="naive"`` assumes ``f ≈ −g``
 always (the textbook filter; it tilts by degrees when the vehicle accelerates).
+
+A velocity match more than ``realign_deg`` off means the filter has lost its attitude — started
+in flight at identity with the vehicle tilted π/4, where the accelerometer reads thrust and
+agrees with any estimate: the estimate is re-aligned at once on the match and the field
+(``VelocityMatcher.realigned``, TRIAD), and velocity matching starts a fresh window (the old one
+integrated the wrong attitude), instead of steering there at ``k_gps`` (2 s a radian). The next
+match checks it: more than ``confirm_deg`` off (the first window's estimate was still being
+steered by the magnetometer, so its E was not constant), it re-aligns again.
 """
 
 from __future__ import annotations
@@ -52,6 +60,8 @@ class ComplementaryConfig:
     accel_share_with_gps: float = 0.1  # tilt-channel weight of the accelerometer while GPS aids
     ki_gps: float = 0.05
     gps_baseline: float = 1.0  # s, velocity-matching window
+    realign_deg: float = 10.0  # deg; a velocity match this far off re-aligns the tilt at once
+    confirm_deg: float = 5.0  # deg; the match after a re-alignment re-aligns again past this
     bias_max: float = 0.2  # rad/s, clamp on the learned bias (anti-windup)
     integrate_below: float = 0.1  # rad; larger errors do not feed the bias integral
     mag_w: Vec3 = DEFAULT_MAG_NED  # tesla, NED
@@ -89,12 +99,15 @@ class ComplementaryFilter:
         self._omega = (0.0, 0.0, 0.0)
         self._t = 0.0
         self._rejected = 0
+        self._last_mag = None  # T, body: the newest plausible field reading
         self._gate_closed_s = 0.0
         self._ratio = 0.0
         self._good_s = 0.0
         self._vm = VelocityMatcher(self.config.gps_baseline, self.config.gravity)
         self._gps_err = (0.0, 0.0, 0.0)  # δθ_w from the last velocity match, applied per frame
         self._gps_valid_until = -1.0
+        self._realigned = 0
+        self._confirming = False  # the next match checks a re-alignment
 
     # ------------------------------------------------------------------ update
     def update(self, frame: SensorFrame, dt: float) -> Estimate:
@@ -147,6 +160,7 @@ class ComplementaryFilter:
             mn = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
             if c.mag_min < mn < c.mag_max:
                 w_mag = 1.0
+                self._last_mag = m
         if w_mag == 0.0 and m is not None:
             if not (finite(m) and m == (0.0, 0.0, 0.0)):
                 self._rejected += 1
@@ -199,9 +213,30 @@ class ComplementaryFilter:
 
     def _gps(self, gps: GpsSample, now: float) -> None:
         d = self._vm.gps(gps)
-        if d is not None:
-            self._gps_err = d
-            self._gps_valid_until = now + 0.5
+        if d is None:
+            return
+        c = self.config
+        limit = c.confirm_deg if self._confirming else c.realign_deg
+        self._confirming = self._vm.mismatch_deg() > limit
+        if self._confirming:
+            self._realign(self._vm.realigned(self._q, self._last_mag, c.mag_w), now)
+            return
+        self._gps_err = d
+        self._gps_valid_until = now + 0.5
+
+    def _realign(self, q: tuple[float, float, float, float], now: float) -> None:
+        """Take the attitude ``q``; GPS stays the tilt's reference (the accelerometer gated)
+        through the fresh velocity-matching window."""
+        c = self.config
+        self._q = q
+        self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
+        self._gps_err = (0.0, 0.0, 0.0)
+        self._gps_valid_until = now + 1.5 * c.gps_baseline
+        self._realigned += 1
+
+    @property
+    def realignments(self) -> int:
+        return self._realigned
 
     def _estimate(self, t: float) -> Estimate:
         return Estimate(

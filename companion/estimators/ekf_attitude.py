@@ -13,12 +13,20 @@ b_z]`` (q = q_wb, body FRD → world NED; b the gyro bias in body axes, rad/s):
   matching (``velmatch``) enters as the same direction measurement.
 - magnetometer, heading only: ``z = ψ_m`` from the field de-rotated by the estimated roll and
   pitch, ``h(q) = yaw(q) = atan2(2(wz + xy), 1 − 2(y² + z²))`` — a magnetic disturbance moves
-  the heading, not the tilt.
+  the heading, not the tilt. So its row is not the gradient of yaw(q), which away from level
+  has components along the tilt (at 45° a heading innovation turned the tilt by degrees), but
+  :func:`H_heading`: the yaw's rate along a turn about world z and zero along the tilt.
 Each update is gated: Mahalanobis ``d² = yᵀ S⁻¹ y`` above the χ² quantile (``gate_p``) leaves the
 state untouched and counts a rejection; after ``reopen_s`` of continuous accelerometer
-rejection with ``‖f‖ ≈ g`` (not a tilted, accelerating multirotor, whose ‖f‖ = g / cos θ), the
-attitude is re-initialised from TRIAD (so a 90° error converges); after twice that of
-magnetometer rejection the heading alone is re-initialised.
+rejection with ``‖f‖ ≈ g`` (not a tilted, accelerating multirotor, whose ‖f‖ = g / cos θ) and no
+GPS velocity matching to go by, the attitude is re-initialised from TRIAD (so a 90° error
+converges); after twice that of magnetometer rejection the heading alone is re-initialised.
+A velocity match more than ``realign_deg`` off means the filter has lost its attitude (started
+in flight at identity with the vehicle at π/4: the accelerometer reads thrust and agrees with any
+estimate): it is re-aligned on the match and the field (``VelocityMatcher.realigned``, TRIAD),
+its covariance and gyro bias started afresh; the next match checks it and re-aligns again past
+``confirm_deg`` (complementary.py does the same). While GPS aids, the accelerometer's
+disagreement (a manoeuvre, or the re-alignment itself) does not keep velocity matching out.
 
 filterpy: the filter's state lives in a filterpy ``ExtendedKalmanFilter`` (``x``, ``P``, and
 after an update ``S``, ``SI``, ``K``, ``y``), and the update is filterpy's EKF update, equation
@@ -51,7 +59,7 @@ from mavhil.geometry import (IDENTITY, quat_canonical, quat_exp, quat_mul, quat_
 from mavhil.measurements import SensorFrame
 
 __all__ = ["AttitudeEkfConfig", "AttitudeEkf", "for_airframe", "f_att", "F_att", "quat_exp_jacobian",
-           "h_dir", "H_dir", "h_yaw", "H_yaw", "gated_fuse"]
+           "h_dir", "H_dir", "h_yaw", "H_yaw", "H_heading", "gated_fuse"]
 
 
 # ------------------------------------------------------------------ pure model functions
@@ -181,6 +189,15 @@ def H_yaw(x: np.ndarray) -> np.ndarray:
                       (c * 2 * w + a * 4 * qz) / d, 0.0, 0.0, 0.0]])
 
 
+def H_heading(x: np.ndarray) -> np.ndarray:
+    """The heading row (1 × 7) that moves the heading only. A turn about world z moves q along
+    ``d = ½ [0, e_z] ⊗ q = ½ (−q_z, −q_y, q_x, w)``, and the ZYX yaw one for one; ``4 dᵀ``
+    (``dᵀ d = ¼``) is 1 on d and 0 on the tilt directions ``½ [0, e_x|e_y] ⊗ q``, orthogonal
+    to it. At level it acts on every rotation as :func:`H_yaw` does."""
+    w, qx, qy, qz = x[0], x[1], x[2], x[3]
+    return np.array([[-2.0 * qz, -2.0 * qy, 2.0 * qx, 2.0 * w, 0.0, 0.0, 0.0]])
+
+
 def mag_yaw(m_b, roll: float, pitch: float, mag_w) -> float:
     """The heading the magnetometer gives at this roll and pitch: the field levelled,
     ``m_h = Ry(pitch) Rx(roll) m_b``, then ``ψ = β_ref − β_h`` with β the horizontal bearings
@@ -301,6 +318,11 @@ def _mahalanobis(y: list, S: list) -> float:
 
 
 # ------------------------------------------------------------------ the filter
+#: 1σ of each quaternion component after a re-alignment on a velocity match (≈ 2.3°: one
+#: match's error in a hard manoeuvre, GPS 0.05 m/s, 5 Hz)
+_REALIGNED_ATT = 0.02
+
+
 @dataclass(frozen=True)
 class AttitudeEkfConfig:
     gyro_noise: float = 0.005  # rad/s, 1σ per sample
@@ -313,8 +335,12 @@ class AttitudeEkfConfig:
     accel_gps_inflation: float = 3.0  # accel σ factor while GPS velocity matching aids
     gate_p: float = 0.9999  # χ² gate probability
     reopen_s: float = 1.0  # s
+    realign_deg: float = 10.0  # deg; a velocity match this far off re-aligns the attitude
+    confirm_deg: float = 5.0  # deg; the match after a re-alignment re-aligns again past this
     p0_att: float = 0.05  # initial 1σ of each quaternion component
-    p0_bias: float = 0.05  # rad/s
+    # rad/s: a calibrated MEMS gyro's turn-on bias is ≈ 0.1°/s (sitl GyroConfig); at 0.05 an
+    # in-flight start learned degrees per second from an accelerometer that reads thrust
+    p0_bias: float = 0.005
     mag_w: tuple[float, float, float] = DEFAULT_MAG_NED  # tesla, NED
     accel_model: str = "multirotor"  # "multirotor" | "naive"
     q0: tuple[float, float, float, float] = IDENTITY
@@ -352,6 +378,8 @@ class AttitudeEkf:
         self._acc_bad_s = 0.0
         self._mag_bad_s = 0.0
         self._gps_until = -1.0
+        self._confirming = False  # the next velocity match checks a re-alignment
+        self._realigned = 0
         self._good_s = 0.0
         self._last_mag = None
         self._f_lp = None
@@ -469,7 +497,8 @@ class AttitudeEkf:
         else:
             self._good_s = 0.0
             self._acc_bad_s += dt
-            if self._acc_bad_s > c.reopen_s and abs(fn - g) < 0.05 * g:
+            if self._acc_bad_s > c.reopen_s and abs(fn - g) < 0.05 * g and \
+                    self._t > self._gps_until:
                 self._reinit(self._f_lp or f_b, self._last_mag)
                 self._acc_bad_s = 0.0
 
@@ -486,7 +515,7 @@ class AttitudeEkf:
         psi = mag_yaw(m_b, roll, pitch, self.config.mag_w)
         x = self._xl
         self._mag_psi = (roll, pitch, psi)
-        return (np.array([psi]), H_yaw(x), h_yaw(x), self._R_mag, self._gate1, True)
+        return (np.array([psi]), H_heading(x), h_yaw(x), self._R_mag, self._gate1, True)
 
     def _mag_result(self, ok: bool, dt: float) -> None:
         if ok:
@@ -547,6 +576,25 @@ class AttitudeEkf:
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
         self._gps_until = -1.0
 
+    def _realign(self, q) -> None:
+        """Take the attitude ``q`` a velocity match gives; GPS stays the tilt's reference
+        through the fresh window."""
+        c = self.config
+        x = self._ekf.x[:, 0].copy()
+        x[:4] = q
+        x[4:] = 0.0  # a bias learned while the attitude was this far off is meaningless
+        self._reset_att_cov(_REALIGNED_ATT)
+        self._ekf.P[4:, 4:] = np.eye(3) * c.p0_bias ** 2
+        self._set_x(x)
+        self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
+        self._gps_until = self._t + 1.5 * c.gps_baseline
+        self._acc_bad_s = self._mag_bad_s = 0.0
+        self._realigned += 1
+
+    @property
+    def realignments(self) -> int:
+        return self._realigned
+
     def _reset_att_cov(self, sigma: float) -> None:
         P = self._ekf.P.copy()
         P[:4, :] = 0.0
@@ -586,7 +634,9 @@ class AttitudeEkf:
                           lp[2] + a * (f[2] - lp[2]))
         if self.predict(imu.gyro_b, dt):
             self._t = frame.t
-            ab, fn = self._accel_block(imu.accel_b)
+            # until a match confirms a re-alignment, the accelerometer (reading thrust, it
+            # agrees with the attitude that was lost) stays out
+            ab, fn = (None, 0.0) if self._confirming else self._accel_block(imu.accel_b)
             # the heading needs the tilt: no magnetometer while the accelerometer disagrees
             mb = self._mag_block(imu.mag_b) if imu.mag_b is not None and \
                 self._acc_bad_s < 0.2 else None
@@ -600,13 +650,24 @@ class AttitudeEkf:
             if finite(imu.accel_b):
                 self._vm.record(imu.t, self.q_wb, imu.accel_b, dt)
             if frame.gps is not None and self.config.accel_model == "multirotor":
-                d = self._vm.gps(frame.gps)
-                # velocity matching only aids a filter whose accelerometer and magnetometer
-                # agree with it: its window integrates the attitude, errors included
-                if d is not None and self._acc_bad_s == 0.0 and self._mag_bad_s == 0.0:
-                    self._gps_until = frame.t + 0.5
-                    self.update_tilt(d, self._vm.noise(self.config.gps_vel_noise) * 2.0)
+                self._velocity_match(frame.gps, imu.mag_b)
         return self.estimate()
+
+    def _velocity_match(self, gps, m_b) -> None:
+        c = self.config
+        d = self._vm.gps(gps)
+        if d is None:
+            return
+        limit = c.confirm_deg if self._confirming else c.realign_deg
+        self._confirming = self._vm.mismatch_deg() > limit
+        if self._confirming:
+            self._realign(self._vm.realigned(self.q_wb, m_b, c.mag_w))
+            return
+        # velocity matching only aids a filter whose magnetometer agrees with it, and whose
+        # accelerometer does unless GPS already aids: its window integrates the attitude
+        if (self._acc_bad_s == 0.0 or self._t <= self._gps_until) and self._mag_bad_s == 0.0:
+            self._gps_until = self._t + 0.5
+            self.update_tilt(d, self._vm.noise(c.gps_vel_noise) * 2.0)
 
     @property
     def q_wb(self):

@@ -6,6 +6,17 @@ accumulated with the estimate at the time). A world attitude error δθ (``R = e
 adds ``δθ × F``, so the GPS residual ``e = Δv_gps − (F + g Δt)`` gives
 ``δθ⊥ = F × e / |F|²`` — the tilt error, whatever the vehicle's acceleration, since the
 acceleration is in both sides. The component along F (mostly heading) is unobservable here.
+
+That is the small-angle form, clamped (0.5 rad a component): what a filter steers by. A filter
+that has lost its attitude (started in flight at identity with the vehicle at π/4, where the
+accelerometer reads thrust and agrees with any estimate) re-aligns in one step instead. The
+estimate's world is the true one turned by a constant E (``R̂ = E R``, both turned by the same
+gyro), so ``F = E F_true`` with ``F_true = Δv_gps − g Δt``, and the field the estimate sees,
+``R̂ m_b = E m_w``. :meth:`VelocityMatcher.realigned` solves the two pairs by TRIAD — F onto
+``F_true`` exactly (the tilt), ``R̂ m_b`` onto ``m_w`` only about it — and returns
+``E⁻¹ ⊗ q̂``; without a field reading, the shortest rotation of F onto ``F_true``. When the
+vehicle is tilted, F is too, so the rotation about F the match cannot see mixes tilt and
+heading: the field is what resolves it.
 """
 
 from __future__ import annotations
@@ -14,7 +25,8 @@ import math
 from collections import deque
 
 from companion.estimators.base import GRAVITY, finite
-from mavhil.geometry import quat_rotate
+from companion.estimators.quest import triad
+from mavhil.geometry import quat_canonical, quat_mul, quat_normalize, quat_rotate
 from mavhil.measurements import GpsSample
 
 __all__ = ["VelocityMatcher"]
@@ -29,6 +41,9 @@ class VelocityMatcher:
         self._gps_hist: deque = deque(maxlen=60)  # (t, v_w)
         self._last_t = -math.inf
         self.rejected = 0
+        # the last match, world NED (m/s): F = ∫ R̂ f dt and what GPS says it was, Δv − g Δt
+        self.force = (0.0, 0.0, 0.0)
+        self.force_true = (0.0, 0.0, 0.0)
 
     def record(self, t: float, q_wb, f_b, dt: float) -> None:
         """Accumulate ``∫ R̂ f dt`` up to IMU time t (s)."""
@@ -75,9 +90,28 @@ class VelocityMatcher:
         f2 = fx * fx + fy * fy + fz * fz
         if f2 < (0.3 * self.gravity * dt) ** 2:
             return None
+        self.force, self.force_true = (fx, fy, fz), (fx + ex, fy + ey, fz + ez)
         lim = 0.5
         d = ((fy * ez - fz * ey) / f2, (fz * ex - fx * ez) / f2, (fx * ey - fy * ex) / f2)
         return tuple(min(lim, max(-lim, c)) for c in d)
+
+    def mismatch_deg(self) -> float:
+        """The angle between F and F_true of the last match, degrees."""
+        a, b = self.force, self.force_true
+        c = math.sqrt(sum(x * x for x in _cross(a, b)))
+        return math.degrees(math.atan2(c, sum(x * y for x, y in zip(a, b))))
+
+    def realigned(self, q_wb, m_b=None, m_w=None):
+        """The attitude the last match says, from the estimate ``q_wb`` it was integrated with
+        and a field reading ``m_b`` (body) of ``m_w`` (world), or None (module docstring)."""
+        if m_b is not None and m_w is not None and finite(m_b) and any(m_b):
+            try:
+                e_inv = triad(self.force, quat_rotate(q_wb, m_b), self.force_true, m_w)
+            except ValueError:  # the field along F
+                e_inv = _shortest(self.force, self.force_true)
+        else:
+            e_inv = _shortest(self.force, self.force_true)
+        return quat_canonical(quat_normalize(quat_mul(e_inv, q_wb)))
 
     def noise(self, sigma_v: float) -> float:
         """1σ of δθ (rad) for a GPS velocity 1σ ``sigma_v`` (m/s) over the baseline."""
@@ -99,3 +133,16 @@ class VelocityMatcher:
             return prev[1:]
         a = (t - prev[0]) / (nxt[0] - prev[0])
         return tuple(prev[i] + a * (nxt[i] - prev[i]) for i in (1, 2, 3))
+
+
+def _cross(a, b) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _shortest(a, b) -> tuple[float, float, float, float]:
+    """The quaternion of the shortest rotation turning the direction of a onto that of b."""
+    na = math.sqrt(sum(x * x for x in a))
+    nb = math.sqrt(sum(x * x for x in b))
+    c = _cross(a, b)
+    w = na * nb + sum(x * y for x, y in zip(a, b))
+    return quat_normalize((w, c[0], c[1], c[2])) if w > 1e-12 * na * nb else (1.0, 0.0, 0.0, 0.0)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from companion.estimators.ekf_attitude import (AttitudeEkf, AttitudeEkfConfig, F_att, H_dir,
-                                               H_yaw, f_att, h_dir, h_yaw, quat_exp_jacobian)
+                                               H_heading, H_yaw, f_att, h_dir, h_yaw,
+                                               quat_exp_jacobian)
 from companion.estimators.ekf_nav import N as NAV_N, F_nav, H_drag, f_nav, h_drag
 from mavhil.geometry import IDENTITY, euler_to_quat, quat_exp, quat_normalize, quat_rotate_inv
 
@@ -50,6 +51,52 @@ def test_direction_and_yaw_jacobians(x, rng):
     u = tuple(quat_normalize((0.0, *rng.normal(size=3)))[1:])
     np.testing.assert_allclose(H_dir(x, u), numeric_jacobian(lambda s: h_dir(s, u), x), atol=1e-8)
     np.testing.assert_allclose(H_yaw(x), numeric_jacobian(h_yaw, x), atol=1e-7)
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 20.0, 50.0])
+def test_heading_row_moves_the_heading_only(tilt_deg):
+    """H_heading is yaw's rate along a turn about world z, and zero along the two tilt
+    directions; at level it acts as H_yaw on every rotation (away from level H_yaw has tilt
+    components). Rows are compared on rotations: P has no variance along q itself."""
+    from companion.estimators.ekf_attitude import _lmat
+    q = np.array(euler_to_quat(math.radians(tilt_deg), math.radians(0.6 * tilt_deg), 0.7))
+    x = np.r_[q, 0.0, 0.0, 0.0]
+    H = H_heading(x)[0, :4]
+    turn = [0.5 * _lmat(e) @ q for e in ((0, 1, 0, 0), (0, 0, 1, 0), (0, 0, 0, 1))]
+    assert H @ turn[2] == pytest.approx(1.0)
+    assert H @ turn[0] == pytest.approx(0.0, abs=1e-12)
+    assert H @ turn[1] == pytest.approx(0.0, abs=1e-12)
+    eps = 1e-6  # yaw along the turn, numerically
+    xp, xm = x.copy(), x.copy()
+    xp[:4] += eps * turn[2]
+    xm[:4] -= eps * turn[2]
+    assert (h_yaw(xp)[0] - h_yaw(xm)[0]) / (2 * eps) == pytest.approx(1.0, rel=1e-6)
+    if tilt_deg == 0.0:
+        np.testing.assert_allclose([H @ t for t in turn], [H_yaw(x)[0, :4] @ t for t in turn],
+                                   atol=1e-12)
+    else:
+        assert abs(H_yaw(x)[0, :4] @ turn[0]) > 0.05  # the gradient would turn the tilt
+
+
+def test_velocity_match_realigns_a_lost_attitude_exactly():
+    """The estimate is the truth turned by E (a 45° tilt and a 30° heading error); the match's
+    force integral F = E F_true with the vehicle tilted, and the field: TRIAD gives the truth
+    back, where the shortest rotation of F onto F_true alone leaves degrees of tilt."""
+    from companion.estimators.velmatch import VelocityMatcher
+    from mavhil.geometry import quat_angle, quat_mul, quat_rotate
+    q_true = euler_to_quat(math.radians(35.0), math.radians(-25.0), 0.4)
+    E = quat_mul(quat_exp((0.0, 0.0, math.radians(30.0))),
+                 quat_exp((math.radians(32.0), math.radians(32.0), 0.0)))
+    q_est = quat_mul(E, q_true)
+    f_b = (0.3, -0.2, -12.0)  # thrust and a little drag, body
+    vm = VelocityMatcher()
+    vm.force_true = tuple(0.6 * c for c in quat_rotate(q_true, f_b))  # 0.6 s of it
+    vm.force = quat_rotate(E, vm.force_true)
+    m_w = (2.0e-5, 0.2e-5, 4.5e-5)
+    m_b = quat_rotate_inv(q_true, m_w)
+    assert vm.mismatch_deg() > 30.0
+    assert math.degrees(quat_angle(vm.realigned(q_est, m_b, m_w), q_true)) < 1e-4
+    assert math.degrees(quat_angle(vm.realigned(q_est), q_true)) > 5.0
 
 
 def test_h_dir_is_world_to_body():

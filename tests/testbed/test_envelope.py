@@ -80,3 +80,81 @@ def test_alt_hold_on_the_nav_ekf_settles_on_target_with_the_gps_wander(seed, con
     target. Led by the barometer (the GPS height error a state of its own) it is within 5 cm."""
     alt = fly(NAV_ALT_HOLD.format(seed=seed, controller=controller))["segments"]["climb"]["altitude"]
     assert abs(alt["steady_state_error_m"]) < 0.05
+
+
+# ----------------------- 3. a π/4 error and a real upset on the companion's own estimate
+
+PI4_OWN = """
+duration_s = 6.0
+seed = {seed}
+[vehicle]
+airframe = "{airframe}"
+[companion]
+estimator = "{estimator}"
+controller = "quaternion"
+[link]
+latency_ms = 20.0
+[initial]
+position = [0.0, 0.0, -10.0]
+tilt_deg = 45.0
+tilt_axis = [1.0, 1.0, 0.0]
+mode = "ALT_HOLD"
+pilot = [0.0, 0.0, 0.5, 0.0]
+[scoring]
+tilt_band_deg = 2.0
+"""
+
+
+@pytest.mark.parametrize("airframe, estimator, seed", [
+    ("quad-650", "complementary", 1), ("quad-650", "complementary", 4),
+    ("quad-1250", "complementary", 1)])
+def test_a_pi4_start_on_the_companions_own_estimate_settles_within_4_s(airframe, estimator,
+                                                                         seed):
+    """Started in flight at identity with the vehicle at π/4, the accelerometer reads thrust
+    and agrees with the estimate: before, the complementary filter steered off the error at
+    k_gps and the tilt was 16° after 4 s (quad-650, 20 ms each way). Re-aligned on the first
+    velocity match and the field, it settles within 2° in about 2 s."""
+    rep = fly(PI4_OWN.format(airframe=airframe, estimator=estimator, seed=seed))
+    tilt = rep["segments"]["start"]["tilt"]
+    assert not rep["flight"]["crashed"]
+    assert tilt["settling_time_s"] <= 4.0 and tilt["steady_state_deg"] < 1.5
+
+
+UPSET = """
+duration_s = 7.0
+seed = {seed}
+[vehicle]
+airframe = "quad-650"
+[companion]
+estimator = "{estimator}"
+controller = "quaternion"
+[link]
+latency_ms = 20.0
+[initial]
+position = [0.0, 0.0, -10.0]
+mode = "ALT_HOLD"
+pilot = [0.0, 0.0, 0.5, 0.0]
+[[disturbance]]                # 0.15 s of 0.085 N·m about (1, 1, 0): a 55–60° upset
+start = 2.0
+duration = 0.15
+torque_b = [0.06, 0.06, 0.0]
+[[timeline]]
+t = 2.0
+action = "pilot"
+z = 0.5
+name = "upset"
+[scoring]
+tilt_band_deg = 2.0
+"""
+
+
+@pytest.mark.parametrize("estimator, seed", [("ekf", 1), ("ekf", 2), ("complementary", 2)])
+def test_a_real_upset_recovers_on_the_companions_own_estimate(estimator, seed):
+    """A torque pulse tips the hovering quad-650 past 50°. The EKF, with a gyro-bias prior
+    ten times the IMU's and a heading row that turned the tilt at large angles, held 2–7° of
+    tilt error in hover and never settled within 2° after the upset; now 1.4 s, as on true
+    state (1.5 s) and on the complementary filter."""
+    rep = fly(UPSET.format(estimator=estimator, seed=seed))
+    up = rep["segments"]["upset"]["tilt"]
+    assert up["max_deg"] > 45.0  # the upset did happen
+    assert up["settling_time_s"] <= 4.0 and up["steady_state_deg"] < 2.0

@@ -6,6 +6,7 @@ the 50 Hz link rate):
     estimate  = estimator.prior(frame)                  attitude (and position), predicted
     estimate += altitude.update(frame, q)               altitude and climb rate
     estimate  = delay.predict(estimate, latency)        forward by the measured loop latency
+              + vertical.predict(estimate, latency)     height and climb rate, likewise
     setpoint  = mode law (pilot tilt, altitude hold, position, take-off, land)
     wrench    = attitude law (any AttitudeLaw: companion/api.py, companion/registry.py)
     commands  = mixer(wrench, V_batt, â_i)              allocation + f_mot⁻¹ + motor gains
@@ -38,6 +39,7 @@ from companion.estimate import Estimate
 from companion.estimators.altitude import AltitudeEstimator
 from companion.estimators.deferred import DeferredCorrection
 from companion.estimators.delay import DelayCompensator
+from companion.estimators.vertical_delay import VerticalPredictor, climb_acceleration
 from companion.modes import Mode
 from mavhil.airframe import G, Airframe
 from mavhil.measurements import SensorFrame
@@ -179,6 +181,7 @@ class FlightStack:
         self.lead = MotorLead(af, c.motor_lag)
         tau_eff = c.motor_lag if self.lead.active else af.motor.tau  # the lag commands see
         self.delay = DelayCompensator(af.inertia, tau_eff, substep=0.005)
+        self.vertical = VerticalPredictor(af.mass, tau_eff, substep=0.005)
         t_max = af.max_thrust()
         # ωn = 5 rad/s, ζ = 0.8: a grid over ωn 3–6 × ζ 0.8–1.6 × K_i 2/8 × i_range 0.1/0.4 on
         # the 1 m step at 1.5 m (bench/control.py), 2 seeds: settles in 1.28 s, 1.5 % overshoot
@@ -229,7 +232,7 @@ class FlightStack:
     def reset(self) -> None:
         """Start afresh, as on a new vehicle (a restarted one: companion/vehicle_time.py): its
         estimates, the motor gains learned, the loops' state, the motor model."""
-        for part in (self.estimator, self.altitude, self.delay, self.gains_est):
+        for part in (self.estimator, self.altitude, self.delay, self.vertical, self.gains_est):
             part.reset()
         self._estimation = DeferredCorrection(self.estimator)
         self.reset_controllers()
@@ -285,7 +288,13 @@ class FlightStack:
         ctl_est = est
         horizon = self.latency + (c.ahrs_lag if self._vehicle_ahrs else 0.0)
         if c.delay_compensation and horizon > 0.0:
-            ctl_est = self.delay.predict(est, horizon, self._moment_now(gains))
+            now = self._wrench_now(gains)
+            ctl_est = self.delay.predict(est, horizon, None if now is None else
+                                         (now.mx, now.my, now.mz))
+            up = self.vertical.predict(est, self.latency,
+                                       climb_acceleration(est.q_wb, frame.imu.accel_b),
+                                       None if now is None else now.thrust)
+            ctl_est = replace(ctl_est, altitude=up.altitude, climb_rate=up.climb_rate)
         target = self._setpoint(ctl_est, mode, pilot, dt)
         wrench = self.law.update(ctl_est, target, dt)
         if self._spin_up_t is not None and self._spin_up_probe and frame.rotor_speeds:
@@ -314,6 +323,7 @@ class FlightStack:
         if hasattr(self.law, "track"):
             self.law.track(out.achieved)
         self.delay.record(frame.t, (out.achieved.mx, out.achieved.my, out.achieved.mz))
+        self.vertical.record(frame.t, out.achieved.thrust)
         self._last_commands, self._last_saturated = commands, out.saturated
         return FrameOutput(commands, wrench, target, est, out.saturated)
 
@@ -323,16 +333,16 @@ class FlightStack:
         next step does it first."""
         self._estimation.finish()
 
-    def _moment_now(self, gains):
-        """The body moment (N·m) the rotors make at the sample time, from the motor model's
-        speeds ``Ω̂_i = a_i Φ_i`` (MotorGainEstimator, latency-aligned): ``A k_T Ω̂²``. None
-        (the delay compensation then takes the command in effect) before the model starts."""
+    def _wrench_now(self, gains) -> Wrench | None:
+        """The thrust (N) and body moment (N·m) the rotors make at the sample time, from the
+        motor model's speeds ``Ω̂_i = a_i Φ_i`` (MotorGainEstimator, latency-aligned):
+        ``A k_T Ω̂²``. None (the delay compensation then takes the command in effect) before
+        the model starts."""
         phi = self.gains_est.phi
         if phi is None:
             return None
         k_t = self.airframe.k_T
-        w = self.mixer.achieved([k_t * (a * p) ** 2 for a, p in zip(gains, phi)])
-        return (w.mx, w.my, w.mz)
+        return self.mixer.achieved([k_t * (a * p) ** 2 for a, p in zip(gains, phi)])
 
     def _enter(self, mode: Mode, est: Estimate, frame: SensorFrame | None = None) -> None:
         if self._mode == Mode.DISARMED:

@@ -1,6 +1,7 @@
 """AHRS passthrough/fusion, the null estimator, and delay compensation."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -119,3 +120,41 @@ def test_delay_ignores_nan_and_out_of_order_commands():
     assert e.omega_b[0] == pytest.approx(0.01 / J[0] * 0.1, rel=1e-6)
     with pytest.raises(ValueError):
         DelayCompensator((0.0, 1.0, 1.0))
+
+
+# ---------------------------------------------------------------- the vertical channel
+
+def test_vertical_prediction_without_commands_is_the_climb_rate():
+    from companion.estimators.vertical_delay import VerticalPredictor
+    vp = VerticalPredictor(1.25)
+    e = vp.predict(replace(est_at(1.0), altitude=5.0, climb_rate=0.4), 0.2, 0.0)
+    assert e.altitude == pytest.approx(5.08) and e.climb_rate == 0.4
+    assert vp.predict(est_at(1.0), 0.2, 0.0) == est_at(1.0)  # no height: untouched
+
+
+def test_vertical_pending_thrust_closed_form():
+    """A thrust step ΔT answering the sample at t_e − L/2 acts for the last L/2 of the window:
+    Δḣ = (ΔT/m) L/2, Δh = ½ (ΔT/m) (L/2)²; one already acting all along adds nothing to the
+    acceleration measured at the sample."""
+    from companion.estimators.vertical_delay import VerticalPredictor
+    m, L, T0, dT = 1.25, 0.2, 12.26, 2.0
+    vp = VerticalPredictor(m, motor_tau=0.0, substep=0.0005)
+    vp.record(0.0, T0)
+    vp.record(1.0 - L / 2, T0 + dT)
+    e = vp.predict(replace(est_at(1.0), altitude=5.0, climb_rate=0.0), L, 0.0, T0)
+    assert e.climb_rate == pytest.approx(dT / m * L / 2, rel=1e-6)
+    assert e.altitude - 5.0 == pytest.approx(0.5 * dT / m * (L / 2) ** 2, rel=1e-3)
+    # a mass 20 % off: the hover thrust is not the nominal m g, and it changes nothing
+    heavy = VerticalPredictor(m / 1.2, motor_tau=0.0)
+    heavy.record(0.0, 1.2 * m * G)
+    e = heavy.predict(replace(est_at(1.0), altitude=5.0, climb_rate=0.0), L, 0.0, 1.2 * m * G)
+    assert e.altitude == pytest.approx(5.0) and e.climb_rate == pytest.approx(0.0)
+
+
+def test_climb_acceleration_of_the_specific_force():
+    from companion.estimators.vertical_delay import climb_acceleration
+    assert climb_acceleration(IDENTITY, (0.0, 0.0, -G)) == pytest.approx(0.0)
+    assert climb_acceleration(IDENTITY, (0.0, 0.0, -G - 1.0)) == pytest.approx(1.0)
+    q = euler_to_quat(math.radians(30.0), 0.0, 0.4)  # tilted, thrust g/cos 30°: level flight
+    assert climb_acceleration(q, (0.0, 0.0, -G / math.cos(math.radians(30.0)))) == \
+        pytest.approx(0.0, abs=1e-12)

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import tomllib
 
+import numpy as np
 import pytest
 
 import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
 from testbed.run import run_scenario
-from testbed.scenario import parse_scenario
+from testbed.scenario import parse_scenario, scenario_path
 from testbed.score import score
 
 
@@ -158,3 +159,22 @@ def test_a_real_upset_recovers_on_the_companions_own_estimate(estimator, seed):
     up = rep["segments"]["upset"]["tilt"]
     assert up["max_deg"] > 45.0  # the upset did happen
     assert up["settling_time_s"] <= 4.0 and up["steady_state_deg"] < 2.0
+
+
+# ------------------------------------------------------ 4. ALT_HOLD at 100 ms each way
+
+def test_alt_hold_holds_at_100_ms_each_way():
+    """latency-hover (quad-offboard, the 12° tilt step and back) at 100 ms each way: with the
+    height only carried forward at its climb rate, ALT_HOLD limit-cycled ±1.1 m with the
+    motors 0 ↔ 100 %. Predicted with the thrust already sent, as the attitude is with the
+    moments, it holds within 0.4 m and the motors stay off their stops."""
+    text = scenario_path("latency-hover").read_text().replace("latency_ms = 20.0",
+                                                              "latency_ms = 100.0")
+    result = run_scenario(parse_scenario(tomllib.loads(text), "latency-hover-100.toml"),
+                          in_process=True)
+    t = np.asarray(result.log.t)
+    h = -np.asarray(result.log.p_w)[:, 2]
+    motors = np.asarray(result.log.motors)[t > 1.0]
+    assert np.max(np.abs(h[t > 1.0] - 10.0)) < 0.4
+    assert motors.min() > 0.05 and motors.max() < 0.95
+    assert score(result)["passed"]

@@ -21,27 +21,19 @@ Grids: ``NAME=START:STOP:STEP`` (STOP included when the steps land on it) or a l
 
 Signals (per radio frame, from the plant's truth as score.py defines them): the tilt error
 ``e(t)`` (deg) between the body's thrust axis and the target's (the pilot's tilt, the streamed
-attitude, or level).
+attitude, a trajectory's reference, or level), and the altitude error.
 
 Metrics per flight: ``max_tilt_deg`` (of the body from level, airborne), ``attitude_rms_deg``
 (``√(mean e²)`` over the whole flight), ``settle_s`` (the tilt settling time of the *step
 segment*: the first segment whose target tilt steps by more than 1°, else ``start``),
-``last_rms_deg`` (tilt error RMS over the *last segment*), ``crashed``, ``latency_ms_p50``
-(the measured loop latency, sample → setpoint applied), ``frames_lost``, ``passed`` (the
-scenario's criteria).
+``last_rms_deg`` (tilt error RMS over the hold window, the last segment's second half),
+``alt_oscillation_m`` (the altitude error's RMS about its trend over the altitude window),
+``crashed``, ``latency_ms_p50`` (the measured loop latency, sample → setpoint applied),
+``frames_lost``, ``passed`` (the scenario's criteria).
 
-Verdicts (:func:`classify`):
-
-- **unstable** when any of
-  (a) the plant reports a crash;
-  (b) the tilt error RMS over the last segment exceeds ``Thresholds.unstable_rms_deg``
-      (default 5°: a sustained ±7° limit cycle, or a vehicle that did not come back);
-  (c) a diverging oscillation: the last segment cut in three equal parts with peak errors
-      ``p1, p2, p3``, ``p3 > growth · p2``, ``p2 ≥ p1`` and ``p3 > scoring.tilt_band_deg``
-      (the peaks grow, beyond the settling band; default ``growth`` 1.25);
-- **degraded** when not unstable but the scenario's criteria fail (the loop still holds, it no
-  longer meets its specification);
-- **ok** otherwise; **error** when the flight could not run.
+Verdicts: ok / degraded / unstable (and error when the flight could not run) by
+testbed/verdict.py's rule, the one ``mavhil fly`` applies (score.py): a sweep point's verdict is
+its flight's ``score(result, thresholds)["verdict"]``.
 
 Along the sweep, "degrades at" is the first value, in the order of a worsening link (rising
 value; falling baud, with 0 = unlimited the best), whose verdict is degraded or unstable, and
@@ -58,15 +50,13 @@ import numpy as np
 from mavhil.errors import ConfigError
 from testbed.run import FlightError, run_scenario
 from testbed.scenario import CHANNEL_KEYS, Scenario
-from testbed.score import _pilot_axis, _thrust_axis, score, to_jsonable
+from testbed.score import score, tilt_errors, to_jsonable
+from testbed.verdict import VERDICTS, Thresholds, classify
 
 __all__ = ["PARAMETERS", "Parameter", "Sweep", "Thresholds", "SweepPoint", "SweepResult",
            "parse_sweep", "parse_setting", "apply_impairment", "with_compensation",
            "flight_metrics", "classify", "run_sweep", "boundaries", "sweep_table", "to_json",
            "VERDICTS"]
-
-VERDICTS = ("ok", "degraded", "unstable", "error")
-
 
 @dataclass(frozen=True)
 class Parameter:
@@ -115,14 +105,6 @@ assert all(p.key in CHANNEL_KEYS for p in PARAMETERS.values())
 class Sweep:
     parameter: Parameter
     values: tuple[float, ...]
-
-
-@dataclass(frozen=True)
-class Thresholds:
-    """Where a flight counts as unstable (see the module docstring)."""
-
-    unstable_rms_deg: float = 5.0
-    growth: float = 1.25
 
 
 def _parameter(name: str, source: str) -> Parameter:
@@ -208,18 +190,6 @@ def with_compensation(scenario: Scenario, on: bool) -> Scenario:
 # ---------------------------------------------------------------- metrics and verdicts
 
 
-def _tilt_error(result) -> tuple[np.ndarray, np.ndarray]:
-    """(t s, e deg): the tilt error per frame, as score.py computes it."""
-    log = result.log
-    t = np.asarray(log.t, dtype=float)
-    axis = _thrust_axis(log.q_wb)
-    target = np.empty_like(axis)
-    for k, (stick, att) in enumerate(zip(log.stick, log.attitude_cmd)):
-        target[k] = _thrust_axis(att)[0] if att is not None else _pilot_axis(stick[0], stick[1])
-    e = np.degrees(np.arccos(np.clip(np.sum(axis * target, axis=1), -1.0, 1.0)))
-    return t, e
-
-
 def _step_segment(report: dict) -> str:
     for name, seg in report["segments"].items():
         if "target_deg" in seg.get("tilt", {}):
@@ -230,53 +200,28 @@ def _step_segment(report: dict) -> str:
 def flight_metrics(result, report: dict) -> dict:
     """The sweep's figures for one flight (``result`` from run_scenario, ``report`` its
     score()); see the module docstring. Also the last segment's three peak errors."""
-    t, e = _tilt_error(result)
+    _, e = tilt_errors(result)
     segs = report["segments"]
-    last = list(segs)[-1]
-    t0, t1 = segs[last]["t0_s"], segs[last]["t1_s"]
-    e_last = e[(t >= t0 - 1e-9) & (t < t1 - 1e-9)]
-    peaks = [float(np.max(part)) if len(part) else math.nan
-             for part in np.array_split(e_last, 3)] if len(e_last) >= 3 else [math.nan] * 3
     step = _step_segment(report)
     f = report["flight"]
+    st = report["stability"]
     return {
         "max_tilt_deg": f["max_tilt_deg"],
         "attitude_rms_deg": float(np.sqrt(np.mean(e * e))) if len(e) else math.nan,
         "step_segment": step,
         "settle_s": segs.get(step, {}).get("tilt", {}).get("settling_time_s", math.nan),
-        "last_segment": last,
-        "last_rms_deg": float(np.sqrt(np.mean(e_last * e_last))) if len(e_last) else math.nan,
-        "last_peaks_deg": peaks,
+        "last_segment": st["last_segment"],
+        "last_rms_deg": st["last_rms_deg"],
+        "last_peaks_deg": st["last_peaks_deg"],
+        "alt_oscillation_m": st["alt_oscillation_m"],
         "crashed": bool(f["crashed"]),
         "latency_ms_p50": f["latency_ms_p50"],
         "latency_ms_p99": f["latency_ms_p99"],
         "frames_lost": int(f["frames_lost"]),
         "motor_cuts": int(f["motor_cuts"]),
-        "passed": bool(report["passed"]),
+        "passed": bool(report["criteria_passed"]),
         "failed": [c["metric"] for c in report["criteria"] if not c["passed"]],
     }
-
-
-def classify(metrics: dict, thresholds: Thresholds = Thresholds(),
-             band_deg: float = 2.0) -> tuple[str, list[str]]:
-    """(verdict, reasons): ``unstable`` | ``degraded`` | ``ok`` by the rules of the module
-    docstring; ``band_deg`` is the scenario's tilt settling band."""
-    why: list[str] = []
-    if metrics.get("crashed"):
-        why.append("crash")
-    rms = metrics.get("last_rms_deg", math.nan)
-    if math.isfinite(rms) and rms > thresholds.unstable_rms_deg:
-        why.append(f"{metrics.get('last_segment', 'last')} tilt rms {rms:.1f}° > "
-                   f"{thresholds.unstable_rms_deg:g}°")
-    p1, p2, p3 = metrics.get("last_peaks_deg", (math.nan,) * 3)
-    if all(math.isfinite(x) for x in (p1, p2, p3)) and p3 > thresholds.growth * p2 \
-            and p2 >= p1 and p3 > band_deg:
-        why.append(f"diverging oscillation (peaks {p1:.1f}°, {p2:.1f}°, {p3:.1f}°)")
-    if why:
-        return "unstable", why
-    if not metrics.get("passed", False):
-        return "degraded", [f"fails {m}" for m in metrics.get("failed", [])] or ["fails criteria"]
-    return "ok", []
 
 
 # ---------------------------------------------------------------- the sweep
@@ -328,9 +273,9 @@ def run_sweep(scenario: Scenario, sweep: Sweep, *, compensation: tuple[bool, ...
             except FlightError as exc:
                 point = SweepPoint(value, comp, "error", [str(exc)])
             else:
-                metrics = flight_metrics(result, score(result))
-                verdict, why = classify(metrics, thresholds, scenario.scoring.tilt_band_deg)
-                point = SweepPoint(value, comp, verdict, why, metrics, result.wall_s)
+                report = score(result, thresholds)
+                point = SweepPoint(value, comp, report["verdict"], report["verdict_reasons"],
+                                   flight_metrics(result, report), result.wall_s)
             points.append(point)
             if on_point is not None:
                 on_point(point)
@@ -392,10 +337,13 @@ def sweep_table(result: SweepResult) -> str:
     lines = [f"latency sweep: {sc.name} ({result.transport}, lockstep), {p.name} "
              f"{ways[result.direction]}{fixed}",
              f"step segment: {_first(result, 'step_segment')}; last segment: "
-             f"{_first(result, 'last_segment')}; unstable = crash, or last-segment tilt rms > "
-             f"{result.thresholds.unstable_rms_deg:g}°, or diverging oscillation", ""]
+             f"{_first(result, 'last_segment')}; unstable = crash, or hold tilt rms > "
+             f"{result.thresholds.unstable_rms_deg:g}°, or diverging oscillation, or altitude "
+             f"oscillation > {result.thresholds.unstable_alt_m:g} m rms (testbed/verdict.py)",
+             ""]
     cols = [(f"{p.name}", 11), ("comp", 5), ("max tilt°", 10), ("att rms°", 9),
-            ("settle s", 9), ("last rms°", 10), ("crash", 6), ("loop ms", 8), ("lost", 6),
+            ("settle s", 9), ("last rms°", 10), ("alt osc m", 10), ("crash", 6), ("loop ms", 8),
+            ("lost", 6),
             ("verdict", 10)]
     head = "".join(f"{c:>{w}}" for c, w in cols)
     lines += [head, "-" * (len(head) + 16)]
@@ -412,6 +360,7 @@ def sweep_table(result: SweepResult) -> str:
         row = (f"{v:>11}{'on' if pt.compensation else 'off':>5}"
                + _fmt(m.get("max_tilt_deg"), 10) + _fmt(m.get("attitude_rms_deg"), 9)
                + _fmt(m.get("settle_s"), 9) + _fmt(m.get("last_rms_deg"), 10)
+               + _fmt(m.get("alt_oscillation_m"), 10)
                + _fmt(m.get("crashed"), 6) + _fmt(m.get("latency_ms_p50"), 8, ".4g")
                + _fmt(m.get("frames_lost"), 6)
                + f"{pt.verdict if pt.verdict == 'ok' else pt.verdict.upper():>10}")
@@ -448,6 +397,7 @@ def to_json(result: SweepResult) -> dict:
         "values": list(result.sweep.values), "transport": result.transport,
         "thresholds": {"unstable_rms_deg": result.thresholds.unstable_rms_deg,
                        "growth": result.thresholds.growth,
+                       "unstable_alt_m": result.thresholds.unstable_alt_m,
                        "tilt_band_deg": result.scenario.scoring.tilt_band_deg},
         "points": [{"value": pt.value, "compensation": pt.compensation,
                     "verdict": pt.verdict, "reasons": pt.reasons, "wall_s": pt.wall_s,

@@ -42,7 +42,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a fixed impairment under the sweep, e.g. --with loss=0.2 for a "
                         "burst-ms sweep (repeatable)")
     p.add_argument("--unstable-rms", type=float, default=5.0, metavar="DEG",
-                   help="last-segment tilt RMS error above which a flight is unstable")
+                   help="tilt RMS error over the hold window (the last segment's second "
+                        "half) above which a flight is unstable")
+    p.add_argument("--unstable-alt", type=float, default=0.2, metavar="M",
+                   help="altitude oscillation (RMS about its trend over the last 3 s) above "
+                        "which a flight is unstable")
     p.add_argument("--json", action="store_true", help="print the sweep as one JSON object")
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="draw the metrics against the swept value (matplotlib)")
@@ -58,9 +62,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"mavhil latency: --with {sweep.parameter.name} conflicts with the sweep",
               file=sys.stderr)
         return 2
-    if not args.unstable_rms > 0:
-        print("mavhil latency: --unstable-rms must be > 0", file=sys.stderr)
-        return 2
+    for flag, value in (("--unstable-rms", args.unstable_rms),
+                        ("--unstable-alt", args.unstable_alt)):
+        if not value > 0:
+            print(f"mavhil latency: {flag} must be > 0", file=sys.stderr)
+            return 2
     if args.plot:
         require_matplotlib("latency")  # fail before flying, not after
     sc = companion_overrides(load_scenario(args.scenario), args)
@@ -79,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.flush()
 
     result = run_sweep(sc, sweep, compensation=comp, direction=args.direction, fixed=fixed,
-                       thresholds=Thresholds(unstable_rms_deg=args.unstable_rms),
+                       thresholds=Thresholds(unstable_rms_deg=args.unstable_rms,
+                                             unstable_alt_m=args.unstable_alt),
                        in_process=args.in_process, on_point=on_point)
     if show:
         sys.stderr.write("\n")

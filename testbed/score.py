@@ -33,6 +33,12 @@ segment also has (truth against the reference at the same plant time):
   ``pitch_rms_deg``); and the tilt from level ``tilt_rms_deg``, ``tilt_max_deg`` (for the
   level-attitude trajectories, the attitude error that matters).
 
+The verdict (``"verdict"``: ok / degraded / unstable, with ``"verdict_reasons"``) is
+testbed/verdict.py's rule, the one ``mavhil latency`` applies too: ``"passed"`` is
+``verdict == "ok"`` (the criteria, ``"criteria_passed"``, and no instability: a crash, a tilt
+or altitude limit cycle, a diverging oscillation at the end of the flight); ``"stability"``
+holds the figures it judged.
+
 Flight metrics: ``crashed`` (a plant 'crash' event), ``max_tilt_deg`` (airborne),
 ``latency_ms_p50/p99/max`` (every applied setpoint, sample → applied), ``frames_lost`` (radio
 losses both ways, queue overflows, lockstep timeouts), ``compute_us_p50/p99`` (the companion's
@@ -49,11 +55,12 @@ import numpy as np
 from mavhil.geometry import euler_to_quat, quat_to_euler
 from testbed.run import FlightResult
 from testbed.scenario import Scenario
+from testbed.verdict import TAIL_S, Thresholds, classify, stability_metrics
 
-__all__ = ["score", "summary_table", "to_jsonable", "segments", "references", "altitude_targets"]
+__all__ = ["score", "summary_table", "to_jsonable", "segments", "references", "altitude_targets",
+           "tilt_errors"]
 
 K_S, ALPHA_MAX, TILT_MAX = 1.0, 0.7, 0.6  # companion/control/pilot.py PilotGains defaults
-TAIL_S = 0.5
 
 
 def _thrust_axis(q) -> np.ndarray:
@@ -123,6 +130,19 @@ def altitude_targets(result: FlightResult, t: np.ndarray) -> np.ndarray:
     return target
 
 
+def _last_change(t: np.ndarray, target: np.ndarray) -> float:
+    """When ``target`` last changed value (a step; a moving reference changes every frame and
+    counts as not stepping), s; 0 if never."""
+    if len(target) < 2:
+        return 0.0
+    a, b = target[:-1], target[1:]
+    changed = ~((a == b) | (np.isnan(a) & np.isnan(b)))
+    if np.count_nonzero(changed) > 0.5 * len(changed):  # a moving reference
+        return 0.0
+    idx = np.nonzero(changed)[0]
+    return float(t[idx[-1] + 1]) if len(idx) else 0.0
+
+
 def _settling(t: np.ndarray, err: np.ndarray, band: float, t0: float) -> float:
     out = np.abs(err) > band
     if not out.any():
@@ -154,8 +174,30 @@ def _pct(xs, q: float) -> float:
     return float(s[min(len(s) - 1, int(q * len(s)))])
 
 
-def score(result: FlightResult) -> dict:
-    """The metrics of the flight and its verdict (see the module docstring)."""
+def _target_axes(result: FlightResult, refs) -> np.ndarray:
+    """The target thrust axis per frame: the reference's, the streamed attitude's, or the
+    pilot's tilt."""
+    if refs is not None:
+        return _thrust_axis(refs[2])
+    log = result.log
+    target_axis = np.empty((len(log.t), 3))
+    for k, (stick, att) in enumerate(zip(log.stick, log.attitude_cmd)):
+        target_axis[k] = _thrust_axis(att)[0] if att is not None else _pilot_axis(stick[0],
+                                                                                stick[1])
+    return target_axis
+
+
+def tilt_errors(result: FlightResult) -> tuple[np.ndarray, np.ndarray]:
+    """(t s, e deg): the tilt error per frame (the module docstring's ``tilt``)."""
+    t = np.asarray(result.log.t)
+    axis = _thrust_axis(np.asarray(result.log.q_wb))
+    target = _target_axes(result, references(result, t))
+    return t, np.degrees(np.arccos(np.clip(np.sum(axis * target, axis=1), -1.0, 1.0)))
+
+
+def score(result: FlightResult, thresholds: Thresholds = Thresholds()) -> dict:
+    """The metrics of the flight and its verdict (see the module docstring; ``thresholds``:
+    where it counts as unstable, testbed/verdict.py)."""
     sc: Scenario = result.scenario
     log = result.log
     t = np.asarray(log.t)
@@ -163,14 +205,8 @@ def score(result: FlightResult) -> dict:
     alt = -np.asarray(log.p_w)[:, 2]
     axis = _thrust_axis(q)
     tilt = np.degrees(np.arccos(np.clip(axis[:, 2], -1.0, 1.0)))
-    # the target thrust axis per frame
-    target_axis = np.empty_like(axis)
-    for k, (stick, att) in enumerate(zip(log.stick, log.attitude_cmd)):
-        target_axis[k] = _thrust_axis(att)[0] if att is not None else _pilot_axis(stick[0],
-                                                                                stick[1])
     refs = references(result, t)
-    if refs is not None:
-        target_axis = _thrust_axis(refs[2])
+    target_axis = _target_axes(result, refs)
     tilt_err = np.degrees(np.arccos(np.clip(np.sum(axis * target_axis, axis=1), -1.0, 1.0)))
     alt_target = altitude_targets(result, t)
     if refs is not None:
@@ -178,7 +214,8 @@ def score(result: FlightResult) -> dict:
     scoring = sc.scoring
 
     segs = {}
-    for name, t0, t1 in segments(result):
+    cuts = segments(result)
+    for name, t0, t1 in cuts:
         m = (t >= t0 - 1e-9) & (t < t1 - 1e-9)
         seg: dict = {"t0_s": t0, "t1_s": t1}
         if m.sum() >= 2:
@@ -250,9 +287,17 @@ def score(result: FlightResult) -> dict:
         value = _lookup(c.metric, flight, segs)
         checks.append({"metric": c.metric, "value": value, "limit": c.describe(),
                        "passed": c.check(value)})
+    criteria_passed = all(ch["passed"] for ch in checks)
+    stability = stability_metrics(t, tilt_err, alt_target - alt, cuts[-1],
+                                  _last_change(t, alt_target), thresholds)
+    verdict, why = classify({**stability, "crashed": flight["crashed"],
+                             "passed": criteria_passed,
+                             "failed": [ch["metric"] for ch in checks if not ch["passed"]]},
+                            thresholds, scoring.tilt_band_deg)
     return {"scenario": sc.name, "transport": result.transport,
             "controller": sc.companion.controller,
-            "passed": all(ch["passed"] for ch in checks), "criteria": checks,
+            "passed": verdict == "ok", "verdict": verdict, "verdict_reasons": why,
+            "criteria_passed": criteria_passed, "criteria": checks, "stability": stability,
             "flight": flight, "segments": segs,
             "plant_events": [{"t": te, "kind": k, "text": x} for te, k, x in result.plant_events],
             "texts": [{"t": te, "text": x} for te, _, x in result.log.texts]}
@@ -375,5 +420,7 @@ def summary_table(report: dict) -> str:
     for c in report["criteria"]:
         mark = "PASS" if c["passed"] else "FAIL"
         lines.append(f"  {mark}  {c['metric']} = {_fmt(c['value'])}  (want {c['limit']})")
+    if report.get("verdict") == "unstable":
+        lines.append(f"  UNSTABLE  {'; '.join(report['verdict_reasons'])}")
     lines.append(f"{'PASSED' if report['passed'] else 'FAILED'}: {report['scenario']}")
     return "\n".join(lines)

@@ -22,13 +22,22 @@ Failsafes, each a STATUSTEXT and a mode change:
   (MANUAL_CONTROL that was flowing stops for ``stick_timeout_s``) is not this failsafe: the
   GCS side centres the sticks (companion/ground/side.py);
 - vehicle link lost (no sensor frame for ``vehicle_timeout_s``): stop commanding, report;
-- battery below ``battery_land_v`` for ``battery_low_s`` without a break: LAND.
+- battery below ``battery_land_v`` for ``battery_low_s`` without a break: LAND;
+- a crash or a flip, armed: DISARMED, and a STATUSTEXT saying which. A flip is the estimated
+  tilt more than ``flip_deg`` (60°) from the attitude target for ``flip_s`` (1 s) without a
+  break (ArduCopter's crash check: 30° past the lean limit for 2 s); an impact is the
+  accelerometer reading more than ``impact_g`` (12 g) in one radio frame — a touchdown over
+  about 2.2 m/s (sitl/ground.py: the frame-averaged stop reads 1 g + 5.1 g per m/s; a hard
+  landing at 1.5 m/s is 8.7 g), which no multirotor's thrust can make in the air (2–3 g).
+  Before, a crashed vehicle kept its motors running and bounced (dozens of take-offs and
+  landings). 0 turns either check off.
 Emergency stop (force disarm) goes to DISARMED at once, from any state, and is remembered
 (``emergency_stopped``) until the next arming.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from mavhil.contract import Mode
@@ -53,6 +62,9 @@ class ModeConfig:
     battery_low_s: float = field(default=5.0, metadata={"lo": 0.5, "hi": 60.0})  # ... this long
     throttle_low: float = 0.15  # pilot z (0..1) must be below this to arm
     require_estimator: bool = True
+    flip_deg: float = field(default=60.0, metadata={"lo": 0.0, "hi": 180.0})  # 0: off
+    flip_s: float = field(default=1.0, metadata={"lo": 0.1, "hi": 10.0})
+    impact_g: float = field(default=12.0, metadata={"lo": 0.0, "hi": 100.0})  # 0: off
 
 
 @dataclass(frozen=True)
@@ -67,6 +79,8 @@ class VehicleStatus:
     battery_v: float | None
     throttle: float  # pilot z, 0..1 (0 while no sticks are live)
     landed: bool  # on the ground (altitude estimate near zero and not climbing)
+    tilt_error: float = 0.0  # rad, the estimated thrust axis from the attitude target's
+    specific_force: float = 9.80665  # m/s², |f_b| of the newest accelerometer reading
 
 
 @dataclass(frozen=True)
@@ -91,6 +105,7 @@ class Supervisor:
     emergency_stopped: bool = False  # motors cut by a forced disarm, until the next arming
     _gcs_lost_at: float | None = None
     _battery_low_at: float | None = None  # since when the battery reads below battery_land_v
+    _flipped_at: float | None = None  # since when the tilt error is past flip_deg
     notices: list[Notice] = field(default_factory=list)
 
     @property
@@ -202,7 +217,26 @@ class Supervisor:
             self.mode = Mode.DISARMED
             self._say(INFO, "Landed: disarmed")
             self._clear_failsafes()
+        crash = self._crash(s)
+        if crash:
+            self.disarm(force=True, why=crash)
         return self.mode
+
+    def _crash(self, s: VehicleStatus) -> str:
+        """Why the vehicle has crashed or flipped ("" if it has not): see the module doc."""
+        c = self.config
+        g = s.specific_force / 9.80665
+        if c.impact_g > 0.0 and g > c.impact_g:
+            return f"Crash: impact {g:.1f} g: disarmed"
+        if c.flip_deg > 0.0 and s.tilt_error > math.radians(c.flip_deg):
+            if self._flipped_at is None:
+                self._flipped_at = s.now
+            if s.now - self._flipped_at >= c.flip_s:
+                return f"Crash: tilt {math.degrees(s.tilt_error):.0f} deg off for " \
+                       f"{s.now - self._flipped_at:.1f} s: disarmed"
+        else:
+            self._flipped_at = None
+        return ""
 
     def _battery_low_for(self, s: VehicleStatus) -> float:
         """How long (s) the battery has read below ``battery_land_v`` without a break: one
@@ -234,4 +268,4 @@ class Supervisor:
 
     def _clear_failsafes(self) -> None:
         self.gcs_failsafe = self.battery_failsafe = False
-        self._gcs_lost_at = None
+        self._gcs_lost_at = self._flipped_at = None

@@ -48,7 +48,9 @@ from companion.vehicle_time import AHEAD, BACK, NEW, STALE, VehicleTime
 from companion.modes import Mode, Supervisor, VehicleStatus
 from companion.params import stack_params
 from mavhil import wire
+from mavhil.airframe import G as GRAVITY
 from mavhil.contract import AUTOPILOT_COMPID, LOOP_MS, MODE_NUMBERINGS, UNSIGNED, VEHICLE_SYSID
+from mavhil.geometry import tilt_between
 from mavhil.link import Link, Rejections
 from mavhil.link.wait import wait_readable
 from mavhil.measurements import BaroSample, BatterySample, GpsSample, RangeSample, SensorFrame
@@ -441,16 +443,22 @@ class CompanionNode:
     # ------------------------------------------------------------ shared
 
     def status(self, now: float) -> VehicleStatus:
-        est = self.last_output.estimate if self.last_output is not None else None
+        out = self.last_output
+        est = out.estimate if out is not None else None
         converged = est is not None and est.health.converged
         ground = self.ground
+        frame = self._frame_in
+        f = frame.imu.accel_b if frame is not None else None
         return VehicleStatus(
             now=now, last_sensor=self._last_sensor,
             last_gcs=ground.last_heard if ground is not None else None,
             estimator_converged=converged, has_position=est is not None and est.p_w is not None,
             battery_v=self._battery_v,
             throttle=ground.pilot.z if ground is not None and ground.pilot.live else 0.0,
-            landed=est is None or self.stack.landed(est))
+            landed=est is None or self.stack.landed(est),
+            tilt_error=0.0 if out is None else tilt_between(est.q_wb, out.target.q_d),
+            specific_force=GRAVITY if f is None or not all(map(math.isfinite, f))
+            else math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]))
 
     def _link_notes(self) -> None:
         """A link lost or back (a TCP peer, a serial device): on stderr and to the GCS."""

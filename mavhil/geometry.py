@@ -22,6 +22,7 @@ from typing import Sequence
 
 __all__ = [
     "IDENTITY",
+    "tilt_between",
     "quat_mul",
     "quat_conj",
     "quat_normalize",
@@ -203,6 +204,17 @@ def quat_angle(p: Sequence[float], q: Sequence[float]) -> float:
     """Angle (rad, 0..π) of the rotation between two unit quaternions."""
     d = abs(p[0] * q[0] + p[1] * q[1] + p[2] * q[2] + p[3] * q[3])
     return 2.0 * math.acos(min(1.0, d))
+
+
+def tilt_between(p: Sequence[float], q: Sequence[float]) -> float:
+    """Angle (rad, 0..π) between the body z axes (the thrust axes) of two attitudes: the
+    third columns of R(p) and R(q); a turn about the vertical (heading) does not count."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    a = (2.0 * (px * pz + pw * py), 2.0 * (py * pz - pw * px), 1.0 - 2.0 * (px * px + py * py))
+    b = (2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy))
+    c = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    return math.acos(max(-1.0, min(1.0, c)))
 
 
 def cross(a: Sequence[float], b: Sequence[float]) -> Vec3:

@@ -10,14 +10,16 @@ spring (which would sink and jitter at 1 kHz):
   rigid body integrates freely.
 - Airborne, a step that ends below the ground (z > 0) is a touchdown: a 'landing' event, or a
   'crash' event if the vertical speed then exceeds ``airframe.crash_speed``; the vehicle comes
-  to rest on the ground.
+  to rest on the ground. That step's acceleration is the stop, ``a_w = −v / h`` over the step
+  ``h`` (:func:`impact`): the accelerometer feels the impact (averaged over a 20 ms radio frame,
+  ``v / 0.02``: 5 g at 1 m/s, 15 g at the 3 m/s crash speed), as a real IMU does.
 """
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["GroundContact", "level", "rest"]
+__all__ = ["GroundContact", "level", "rest", "impact"]
 
 Quat = tuple[float, float, float, float]
 
@@ -57,6 +59,11 @@ class GroundContact:
             self.events.append((t, "landing", f"touchdown at {vz:.2f} m/s"))
         self.on_ground = True
         return rest(y)
+
+
+def impact(y: tuple, h: float) -> tuple[float, float, float]:
+    """The world acceleration (m/s², NED) of stopping the state ``y``'s velocity in ``h`` s."""
+    return (-y[3] / h, -y[4] / h, -y[5] / h)
 
 
 def rest(y: tuple) -> tuple:

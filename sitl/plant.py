@@ -37,7 +37,7 @@ from mavhil.measurements import AttitudeSample, BatterySample, ImuSample, Sensor
 from sitl.battery import Battery
 from sitl.dynamics import Dynamics, make_flight
 from sitl.environment import ConstantWind, Disturbance, Disturbances, NoWind, Wind
-from sitl.ground import GroundContact, level
+from sitl.ground import GroundContact, impact, level
 from sitl.motors import Motors
 from sitl.state import ActuatorCommand, Truth
 
@@ -253,8 +253,8 @@ class Plant:
         self._omega = list(omega)
         self._l_next = None
         if touched:
+            a_w = impact(y, self.dt)
             y = self.ground.touchdown(t, y)
-            a_w = (0.0, 0.0, 0.0)
         self._y = y
         self._a_w = a_w
         sensors = self.sensors
@@ -313,9 +313,11 @@ class Plant:
             y, self._a_w = self._body_step(y, l1, l2, l3, l4,
                                            wind or self.wind.velocity_w(t), h)
             if y[2] > 0.0:
+                self._a_w = impact(y, h)
                 y = ground.touchdown(t_next, y)
-                self._a_w = (0.0, 0.0, 0.0)
             self._y = y
+        else:
+            self._a_w = (0.0, 0.0, 0.0)  # at rest (after a touchdown's impact step too)
         self._omega = omega
         # l4 is at the step's end speeds unless the speed loop's RK4 stages differ from them
         cubes = l4[8] if s4 is omega else sum([w * w * w for w in omega])

@@ -175,3 +175,48 @@ def test_on_a_px4_numbered_link_each_mode_is_the_px4_mode_of_the_same_behaviour(
         assert custom_mode(mode, "px4") == PX4_CUSTOM_MODE[mode]
     assert requested_mode(6, 0, "px4") == (None, "OFFBOARD not supported")
     assert requested_mode(3, 0, "arducopter") == (None, "AUTO not supported")
+
+
+# ---------------------------------------------------------------- crash and flip (issue 16)
+
+def _flying(t: float, **change) -> VehicleStatus:
+    return replace(READY, now=t, last_sensor=t, last_gcs=t, landed=False, **change)
+
+
+def test_a_tilt_far_from_the_target_for_flip_s_disarms_and_says_why():
+    import math
+    sup = armed_supervisor()
+    for k in range(49):  # 0.98 s past 60°: not yet
+        sup.update(_flying(10.0 + 0.02 * k, tilt_error=math.radians(150.0)))
+    assert sup.armed
+    sup.update(_flying(11.0, tilt_error=math.radians(150.0)))
+    assert sup.mode == Mode.DISARMED and not sup.emergency_stopped
+    [notice] = sup.take_notices()
+    assert notice.severity == 2 and notice.text == "Crash: tilt 150 deg off for 1.0 s: disarmed"
+
+
+def test_a_tilt_error_that_comes_back_restarts_the_flip_timer():
+    import math
+    sup = armed_supervisor()
+    for k in range(200):  # 0.8 s past 60°, a frame under it, again and again
+        big = k % 41 != 40
+        sup.update(_flying(10.0 + 0.02 * k, tilt_error=math.radians(70.0 if big else 50.0)))
+    assert sup.armed and not sup.take_notices()
+
+
+def test_an_impact_disarms_at_once_and_a_hard_landing_does_not():
+    sup = armed_supervisor()
+    sup.update(_flying(10.0, specific_force=9.4 * 9.80665))  # 1.64 m/s touchdown: 9.4 g
+    assert sup.armed
+    sup.update(_flying(10.02, specific_force=16.0 * 9.80665))
+    assert sup.mode == Mode.DISARMED
+    assert [n.text for n in sup.take_notices()] == ["Crash: impact 16.0 g: disarmed"]
+
+
+def test_the_crash_checks_can_be_turned_off():
+    import math
+    sup = armed_supervisor(flip_deg=0.0, impact_g=0.0)
+    for k in range(100):
+        sup.update(_flying(10.0 + 0.02 * k, tilt_error=math.radians(170.0),
+                           specific_force=16.0 * 9.80665))
+    assert sup.armed

@@ -98,3 +98,27 @@ def test_level_keeps_yaw():
     q = tuple(Rotation.from_euler("ZYX", [-2.0, 0.4, 0.3]).as_quat(scalar_first=True))
     yaw, pitch, roll = Rotation.from_quat(level(q), scalar_first=True).as_euler("ZYX")
     assert yaw == pytest.approx(-2.0) and abs(pitch) < 1e-12 and abs(roll) < 1e-12
+
+
+@pytest.mark.parametrize("v0", [0.5, 1.0, 2.5])
+def test_the_accelerometer_feels_the_touchdown(af, v0):
+    """The step that stops the vehicle is its acceleration, ``−v/h``: a radio frame's mean
+    specific force reads 1 g plus ``v / 0.02 s`` there (5.1 g per m/s), and 1 g at rest after
+    (before, the accelerometer read 1 g straight through a crash)."""
+    import numpy as np
+
+    from sitl.sensors.config import SensorConfig
+    from sitl.sensors.suite import SensorSuite
+    rng = np.random.default_rng(3)
+    plant = Plant(af, sensors=SensorSuite(af, SensorConfig.ideal(), rng), rng=rng,
+                  initial=InitialState(p_w=(0.0, 0.0, -0.05), v_w=(0.0, 0.0, v0),
+                                       rotor_speeds=(0.0,) * 4))
+    frames = [plant.frame(0.02) for _ in range(10)]
+    [(t, _, text)] = plant.events
+    v = float(text.split("at ")[1].split(" m/s")[0])  # touchdown speed
+    k = next(i for i, f in enumerate(frames) if f.t >= t - 1e-9)
+    on_ground_steps = round((frames[k].t - t) / 0.001)
+    f_z = -(v / 0.001 + G * on_ground_steps) / 20  # the frame's mean, ideal IMU
+    assert frames[k].imu.accel_b[2] == pytest.approx(max(f_z, -16 * G), rel=0.02)
+    for f in frames[k + 1:]:
+        assert f.imu.accel_b == pytest.approx((0.0, 0.0, -G))

@@ -237,3 +237,82 @@ def test_an_altitude_limit_cycle_is_unstable_for_fly_and_latency():
     assert "altitude oscillation" in rep["verdict_reasons"][0]
     point = _sweep_point(sc)
     assert point.verdict == "unstable" and "altitude oscillation" in point.reasons[0]
+
+
+# --------------------------------------------------- 6. crash and flip detection that disarms
+
+DEAD_MOTOR = """
+duration_s = 6.0
+seed = 2
+[vehicle]
+airframe = "quad-1250"
+motor_gains = [1.0, 1.0, 0.05, 1.0]     # motor 3 all but dead
+[companion]
+estimator = "complementary"
+controller = "quaternion"
+motor_gain_estimation = false
+[link]
+latency_ms = 20.0
+[initial]
+position = [0.0, 0.0, -{height}]
+mode = "ALT_HOLD"
+pilot = [0.0, 0.0, 0.5, 0.0]
+"""
+
+
+def _texts(result) -> list[str]:
+    return [text for _, _, text in result.log.texts]
+
+
+def test_a_crash_disarms_and_the_vehicle_stays_down():
+    """Motor 3 dead at 5 m: before, the vehicle hit the ground at 16 g and bounced with its
+    motors running (31 plant events: take-offs and landings); now the impact disarms it."""
+    result = run_scenario(parse_scenario(tomllib.loads(DEAD_MOTOR.format(height=5.0)),
+                                         "dead-motor.toml"), in_process=True)
+    kinds = [kind for _, kind, _ in result.plant_events]
+    assert kinds == ["crash"]
+    t_crash = result.plant_events[0][0]
+    texts = [(t, text) for t, _, text in result.log.texts if text.startswith("Crash")]
+    assert len(texts) == 1 and texts[0][1].startswith("Crash: impact")
+    assert t_crash <= texts[0][0] < t_crash + 0.1
+    t = np.asarray(result.log.t)
+    assert np.all(np.asarray(result.log.motors)[t > t_crash + 0.2] == 0.0)
+
+
+def test_a_flip_in_the_air_disarms_before_the_impact():
+    result = run_scenario(parse_scenario(tomllib.loads(DEAD_MOTOR.format(height=60.0)),
+                                         "dead-motor-60.toml"), in_process=True)
+    crash = [text for text in _texts(result) if text.startswith("Crash")]
+    assert len(crash) == 1 and crash[0].startswith("Crash: tilt") and "deg off" in crash[0]
+    assert all(kind != "takeoff" for _, kind, _ in result.plant_events)
+
+
+HARD_LANDING = """
+duration_s = 5.0
+seed = 3
+[vehicle]
+airframe = "quad-1250"
+[companion]
+estimator = "complementary"
+controller = "quaternion"
+[link]
+latency_ms = 20.0
+[initial]
+position = [0.0, 0.0, -4.0]
+mode = "ALT_HOLD"
+pilot = [0.0, 0.0, 0.5, 0.0]
+[[timeline]]
+t = 1.0
+action = "pilot"
+z = 0.0                  # full down: 1.5 m/s, onto the ground at 1.6 m/s (9.4 g)
+name = "descend"
+"""
+
+
+def test_a_hard_landing_does_not_disarm():
+    result = run_scenario(parse_scenario(tomllib.loads(HARD_LANDING), "hard-landing.toml"),
+                          in_process=True)
+    [(_, kind, text)] = result.plant_events
+    assert kind == "landing" and float(text.split("at ")[1].split(" m/s")[0]) > 1.5
+    assert not any(text.startswith("Crash") for text in _texts(result))
+    assert max(result.log.motors[-1]) > 0.0  # still armed, idling on the ground

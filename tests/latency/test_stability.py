@@ -38,6 +38,8 @@ def test_stable_at_60_ms_each_way_with_compensation():
 
 
 def test_unstable_at_60_ms_each_way_without_compensation():
-    _, _, m, (verdict, why) = _fly(60.0, False)
-    assert verdict == "unstable"
-    assert m["last_rms_deg"] > Thresholds().unstable_rms_deg, why
+    """It crashes; the crash detection (companion/modes.py) disarms it at the impact, so it
+    then lies level on the ground (before, it bounced on, 80° off the target at the end)."""
+    result, _, m, (verdict, why) = _fly(60.0, False)
+    assert verdict == "unstable" and why[0] == "crash", why
+    assert any(text.startswith("Crash:") for _, _, text in result.log.texts)

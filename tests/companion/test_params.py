@@ -58,7 +58,8 @@ def test_every_parameter_of_every_bundled_stack_has_a_finite_range_holding_its_d
         assert math.isfinite(p.lo) and math.isfinite(p.hi) and p.lo < p.hi, name
         assert p.lo <= p.get() <= p.hi, name
         assert p.type == ML.MAV_PARAM_TYPE_REAL32, name
-        for bad in (9999.0, -9999.0, math.nan, math.inf, -math.inf):
+        huge = max(9999.0, 2.0 * p.hi)  # 9999, or past a range scaled to the airframe
+        for bad in (huge, -huge, math.nan, math.inf, -math.inf):
             with pytest.raises(ParamError):
                 params.set(name, bad)
         assert params.set(name, p.get()) == p.get()  # the default is taken back
@@ -71,7 +72,10 @@ def test_zero_and_9999_are_refused_for_the_tilt_gains_and_nothing_changes(airfra
     key = "trirotor-pid" if airframe == "trirotor" and controller == "pid" else controller
     for name in TILT_GAINS[key]:
         before, gains = node.params.get(name), law.gains
-        for bad in (0.0, 9999.0, -before):
+        # 9999 is refused unless the airframe's own weight is near it (LQR's R on quad-650 is
+        # 366: its range, a 100th to 100×, reaches 36 615)
+        huge = max(9999.0, 2.0 * node.params.params[name].hi)
+        for bad in (0.0, huge, -before):
             with pytest.raises(ParamError, match="outside"):
                 node.params.set(name, bad)
         assert law.gains is gains and node.params.get(name) == before

@@ -29,7 +29,6 @@ import importlib
 import os
 import re
 import sys
-from importlib import metadata
 from typing import Any, Callable
 
 from mavhil.airframe import Airframe
@@ -210,4 +209,5 @@ def _check_law(law, name: str, airframe: Airframe, source: str, field: str) -> N
 
 
 def _entry_points(group: str) -> dict:
+    from importlib import metadata  # 25 ms: imported when the installed names are asked for
     return {ep.name: ep for ep in metadata.entry_points(group=group)}

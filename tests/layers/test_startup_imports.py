@@ -1,0 +1,42 @@
+"""What the programs' start-up imports: none of the heavy modules a flight may never need.
+
+``mavhil companion --help`` and ``import companion.node`` (every companion start, every test
+process, every flight a campaign starts) must not wait for filterpy and scipy.stats (0.75–1.4 s
+on the project's machine: issue 17): the estimators and the LQR law import them when one is
+built (companion/registry.py resolves the names on first use), and nothing here imports a
+compiler (numba). Checked in a fresh interpreter, by what it holds in ``sys.modules``."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+HEAVY = ("scipy", "filterpy", "numba", "textual", "matplotlib")
+
+
+def loaded_after(code: str) -> list[str]:
+    """The top-level packages of HEAVY a fresh interpreter holds after running ``code``."""
+    probe = (f"{code}\nimport json, sys\n"
+             f"print(json.dumps(sorted({{m.split('.')[0] for m in sys.modules}} & {set(HEAVY)!r})))")
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("code", [
+    "import companion.node",
+    "import companion.cli",
+    "from testbed.cli import main\ntry:\n    main(['companion', '--help'])\nexcept SystemExit:\n    pass",
+])
+def test_companion_start_up_imports_nothing_heavy(code):
+    assert loaded_after(code) == []
+
+
+def test_the_probe_sees_a_heavy_import():
+    """Not vacuous: building the EKF does import filterpy and scipy."""
+    code = ("from companion import registry\nfrom mavhil.airframe import load_airframe\n"
+            "registry.make_estimator('ekf', load_airframe('quad-1250'))")
+    assert {"scipy", "filterpy"} <= set(loaded_after(code))

@@ -34,7 +34,7 @@ written out (``P ← F P Fᵀ + Q`` with F from :func:`_transition`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -46,8 +46,7 @@ from companion.estimate import Estimate, EstimatorHealth
 from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite, wrap_pi
 from companion.estimators.quest import accel_mag_quat
 from companion.estimators.velmatch import VelocityMatcher
-from mavhil.geometry import (IDENTITY, quat_canonical, quat_exp, quat_mul, quat_normalize,
-                             quat_rotate_inv, quat_to_euler)
+from mavhil.geometry import IDENTITY, quat_exp, quat_mul, quat_rotate_inv, quat_to_euler
 from mavhil.measurements import SensorFrame
 
 __all__ = ["AttitudeEkfConfig", "AttitudeEkf", "for_airframe", "f_att", "F_att", "quat_exp_jacobian",
@@ -343,6 +342,8 @@ class AttitudeEkf:
         ekf.P = np.diag([c.p0_att ** 2] * 4 + [c.p0_bias ** 2] * 3)
         self._ekf = ekf
         self._xl = [float(v) for v in ekf.x[:, 0]]  # the state as plain floats (hot path)
+        self._transition_key = None  # (x, gyro, dt) of the newest _transition, and its result
+        self._transition_out = None
         self._p_projected = False  # P has no variance along q (see predict)
         self._R_mag = np.array([[c.mag_heading_noise ** 2]])
         self._omega = (0.0, 0.0, 0.0)
@@ -366,7 +367,7 @@ class AttitudeEkf:
             return False
         ekf = self._ekf
         x = self._xl
-        qn, Fl = _transition(x, gyro, dt)
+        qn, Fl = self._transition_once(x, gyro, dt)
         F = np.array(Fl).reshape(7, 7)
         # process noise: gyro white noise through ∂q'/∂b (same map as −ω), bias random walk:
         # Q = [σ_g² G Gᵀ, 0; 0, σ_b² dt I]
@@ -565,10 +566,25 @@ class AttitudeEkf:
                 max(abs(gyro[0]), abs(gyro[1]), abs(gyro[2])) > self.config.gyro_max:
             return self.estimate()
         x = self._xl
-        omega = (gyro[0] - x[4], gyro[1] - x[5], gyro[2] - x[6])
-        q = quat_canonical(quat_normalize(quat_mul(
-            (x[0], x[1], x[2], x[3]), quat_exp((omega[0] * dt, omega[1] * dt, omega[2] * dt)))))
-        return replace(self.estimate(), t=frame.t, q_wb=q, omega_b=omega)
+        qn = self._transition_once(x, gyro, dt)[0]
+        n = math.sqrt(qn[0] * qn[0] + qn[1] * qn[1] + qn[2] * qn[2] + qn[3] * qn[3])
+        q = (qn[0] / n, qn[1] / n, qn[2] / n, qn[3] / n)  # normalised as predict stores it
+        if q[0] < 0.0:
+            q = (-q[0], -q[1], -q[2], -q[3])
+        return Estimate(t=frame.t, q_wb=q, omega_b=(gyro[0] - x[4], gyro[1] - x[5],
+                                                    gyro[2] - x[6]),
+                        gyro_bias_b=(x[4], x[5], x[6]), health=self._health())
+
+    def _transition_once(self, x: list, gyro, dt: float) -> tuple[tuple, list]:
+        """``_transition(x, gyro, dt)``, once per frame: the prior and the update's predict of
+        the same state (the same list: every change of the state stores a new one), gyro and dt
+        share it."""
+        key = self._transition_key
+        if key is not None and key[0] is x and key[1] == gyro and key[2] == dt:
+            return self._transition_out
+        out = _transition(x, gyro, dt)
+        self._transition_key, self._transition_out = (x, gyro, dt), out
+        return out
 
     def update(self, frame: SensorFrame, dt: float) -> Estimate:
         imu = frame.imu
@@ -617,9 +633,11 @@ class AttitudeEkf:
         x = self._xl
         return Estimate(
             t=self._t, q_wb=(x[0], x[1], x[2], x[3]), omega_b=self._omega,
-            gyro_bias_b=(x[4], x[5], x[6]),
-            health=EstimatorHealth(converged=self._good_s > 1.0, rejected=self._rejected,
-                                   innovation_ratio=self._ratio))
+            gyro_bias_b=(x[4], x[5], x[6]), health=self._health())
+
+    def _health(self) -> EstimatorHealth:
+        return EstimatorHealth(converged=self._good_s > 1.0, rejected=self._rejected,
+                               innovation_ratio=self._ratio)
 
 
 def for_airframe(airframe, mag_w=None) -> AttitudeEkf:

@@ -39,6 +39,7 @@ import numpy as np
 
 from mavhil.airframe import G, Airframe
 from sitl.aero import Aero
+from sitl.jit import compile_flight
 
 __all__ = ["Dynamics", "make_rotor_loads", "make_flight", "Loads", "State"]
 
@@ -248,7 +249,7 @@ def _combination(coefs: Sequence[float], names: Sequence[str]) -> str | None:
 
 def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
                 wind_w: Sequence[float] = (0.0, 0.0, 0.0), sums: bool = True,
-                segment: Callable | None = None):
+                segment: Callable | None = None, compiled: bool = True):
     """Build ``run(n, y, omega, base, soc, v, lo, hi, oa, ob)``: up to n whole physics steps of
     ``h`` seconds of an airborne vehicle with fixed (untilted) rotors, open-loop motors, held
     commands, a steady wind ``wind_w`` and no disturbance, fused in one generated function.
@@ -272,6 +273,10 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
     ``(k, y, omega, a_w, soc, v, i, lo, hi, oa, ob, touched, sums)`` with k the steps run,
     ``a_w`` the last step's mean acceleration (m/s², NED) and ``sums`` the tuple
     ``(Σω (3), Σf (3), ΣΩ (n), f_b (3))`` or None. ``run.source`` shows the code.
+
+    ``compiled`` (and a ``segment``): the same source compiled by numba, cached on disk
+    (sitl/jit.py: the same results bit for bit, ~50× faster); the Python function when numba
+    is not there or ``MAVHIL_JIT=0``.
     """
     if airframe.tilting:
         raise ValueError("make_flight: fixed rotors only (the tilting path is Plant.step)")
@@ -500,4 +505,5 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
     exec(compile(source, f"<flight {airframe.name}>", "exec"), namespace)
     fn = namespace["run"]
     fn.source = source
-    return fn
+    fast = compile_flight(source, airframe.name, segment, n) if compiled else None
+    return fast if fast is not None else fn

@@ -17,7 +17,9 @@ Fast path: while the rotors are fixed (not tilting), the motors open-loop, the a
 steady, no disturbance pulse pending and the vehicle airborne, steps 1–5 run inside one
 generated function per plant (sitl/dynamics.py ``make_flight``: the same equations, with the
 steps of a whole radio frame in one call and the sensor sums handed over once per call through
-``suite.accumulate_steps`` when the suite has it). Everything else takes the general path.
+``suite.accumulate_steps`` when the suite has it), compiled by numba where it is installed
+(sitl/jit.py: the same numbers, bit for bit). Everything else takes the general path;
+tests/sitl/test_flight_paths.py flies the two side by side.
 
 ``frame(frame_dt)`` runs the steps of one radio frame and returns the sensors' ``SensorFrame``.
 Units SI, frames NED / FRD (../shared/DESIGN.md).

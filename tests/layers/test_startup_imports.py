@@ -35,6 +35,15 @@ def test_companion_start_up_imports_nothing_heavy(code):
     assert loaded_after(code) == []
 
 
+@pytest.mark.parametrize("code", [
+    "import sitl.cli",
+    "from testbed.cli import main\ntry:\n    main(['sitl', '--help'])\nexcept SystemExit:\n    pass",
+])
+def test_plant_start_up_imports_no_compiler(code):
+    """numba (sitl/jit.py) is imported when a plant builds its flight loop, not before."""
+    assert loaded_after(code) == []
+
+
 def test_the_probe_sees_a_heavy_import():
     """Not vacuous: building the EKF does import filterpy and scipy."""
     code = ("from companion import registry\nfrom mavhil.airframe import load_airframe\n"

@@ -22,7 +22,11 @@ Parsing costs more than the rest (pymavlink's ``parse_char``/``decode``, 6–8 �
 this machine, against ≈ 1 µs of accounting here; ``bench/closed_loop.py``), so a datagram that
 is looked at before it is decoded — the plant's server sees a setpoint when it arrives, the
 endpoint decodes it when the emulated radio delivers it — is parsed once: `Codec.peek` keeps
-its parse and ``decode`` of the same bytes only does the accounting.
+its parse and ``decode`` of the same bytes only does the accounting. A datagram's whole MAVLink 2
+packets (each found by its length byte) go to pymavlink's ``MAVLink.decode`` one by one, as its
+parser hands them over after reading them byte by byte (``parse_char``): the same messages, a
+third of the parse's cost; from the first byte that is not such a packet on (a MAVLink 1
+frame, stray bytes, a truncated packet, a bad CRC) the parser reads the rest as before.
 """
 
 from __future__ import annotations
@@ -41,6 +45,10 @@ __all__ = ["Codec", "mavlink2"]
 
 _IFLAG_SIGNED = mavlink2.MAVLINK_IFLAG_SIGNED
 _STX1 = mavlink2.PROTOCOL_MARKER_V1
+_STX2 = mavlink2.PROTOCOL_MARKER_V2
+# a MAVLink 2 packet's length beyond its payload: header and CRC, and the signature if signed
+_FRAMING = mavlink2.HEADER_LEN_V2 + 2
+_FRAMING_SIGNED = _FRAMING + mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN
 _NEW_STREAM_SLACK = 6000 * 1000   # one minute in 10 µs units (spec; pymavlink uses the same)
 #: the reason each signing verdict is counted under in ``LinkStats.refused`` (unsigned: by type)
 _REASONS = {"bad_signature": "bad signature", "replayed": "replay",
@@ -168,6 +176,10 @@ class Codec:
                 for m in parsed:
                     now = self._admit(m, out, now)
                 return out
+        if self.datagrams and p.buf_index >= len(p.buf):
+            data, now = self._decode_packets(data, out, now)
+            if not data:
+                return out
         m = p.parse_char(data)
         for _ in range(_MAX_PASSES):
             if m is None:
@@ -191,6 +203,23 @@ class Codec:
         if self.datagrams and _drop_partial(p):
             stats.parse_errors += 1
         return out
+
+    def _decode_packets(self, data, out: list, now):
+        """Decode the whole MAVLink 2 packets ``data`` starts with (``_packets``) into ``out``
+        as the parser would; returns the bytes from the first it did not (or that pymavlink
+        refused: the parser reads those, counting why) and the receive time."""
+        decode = self._parser.decode
+        packets, end = _packets(data)
+        for start, packet in packets:
+            try:
+                m = decode(packet)
+            except mavlink2.MAVError:
+                return data[start:], now
+            if m._type.startswith("UNKNOWN_"):
+                self.stats.unknown_messages += 1
+            else:
+                now = self._admit(m, out, now)
+        return data[end:], now
 
     def peek(self, data) -> list:
         """The messages that ``decode(data)`` would accept, without decoding: no statistics,
@@ -225,7 +254,19 @@ class Codec:
             p.robust_parsing = True
         raw = []
         clean = True
-        m = p.parse_char(data)
+        packets, end = _packets(data)
+        rest = data[end:]
+        for start, packet in packets:
+            try:
+                m = p.decode(packet)
+            except mavlink2.MAVError:
+                rest = data[start:]
+                break
+            if m._type.startswith("UNKNOWN_"):
+                clean = False
+            else:
+                raw.append(m)
+        m = p.parse_char(rest) if rest else None
         for _ in range(_MAX_PASSES):
             if m is None:
                 break
@@ -316,6 +357,23 @@ class Codec:
         setattr(stats, counter, getattr(stats, counter) + 1)
         stats.refuse(_REASONS.get(verdict) or f"unsigned {m._type}")
         return False
+
+
+def _packets(data) -> tuple[list, int]:
+    """``([(offset, packet), …], end)``: the whole MAVLink 2 packets at the start of datagram
+    ``data``, each cut at its length byte as pymavlink's parser cuts it (a bytearray: its
+    ``_msgbuf``), and the offset of the first byte that does not start one (what is left to
+    the parser: a MAVLink 1 frame, stray bytes, a truncated packet, incompat flags other than
+    signed; ``len(data)`` when none is)."""
+    out = []
+    i, n = 0, len(data)
+    while i + 3 <= n and data[i] == _STX2 and not data[i + 2] & ~_IFLAG_SIGNED:
+        end = i + data[i + 1] + (_FRAMING_SIGNED if data[i + 2] & _IFLAG_SIGNED else _FRAMING)
+        if end > n:
+            break
+        out.append((i, bytearray(data[i:end])))
+        i = end
+    return out, i
 
 
 def _drop_partial(parser) -> bool:

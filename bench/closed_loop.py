@@ -6,8 +6,9 @@ the companion's EKF and quaternion PD, the scripted ground station. Prints:
 
 - the real-time factor of the lockstep flight over loopback UDP (plant + ground station in this
   process, the companion in a child process driven step by step, the plant running ahead of it
-  by the down link's 20 ms: testbed/pipeline.py), target ≥ 50×, and the same in-process
-  (no sockets, one thread). Each is flown ``--repeat`` times (the flights are identical) and
+  by the down link's 20 ms: testbed/pipeline.py), target ≥ 100×, and the same in-process
+  (no sockets, one thread), target ≥ 60× (issue 17, on two free cores). Each is flown
+  ``--repeat`` times (the flights are identical) and
   the best is the figure, as ``timeit`` takes its minimum: on a shared machine other tenants
   only ever slow a run down, by 20 % and more at busy times; the median is shown with it;
 - the stack's added latency in real time: the same flight paced by the wall clock for
@@ -29,7 +30,9 @@ the companion's EKF and quaternion PD, the scripted ground station. Prints:
 ``--json``: the last line is ``{"udp_realtime_factor", "inprocess_realtime_factor",
 "added_latency_ms_p50", "added_latency_ms_p99", "added_applied_ms_p50",
 "added_applied_ms_p99", "compute_us_p99", "realtime_compute_us_p50",
-"realtime_answer_us_p50", "udp_realtime_factor_median", "inprocess_realtime_factor_median"}``.
+"realtime_answer_us_p50", "companion_answer_us_p50", "udp_realtime_factor_median",
+"inprocess_realtime_factor_median"}``; ``companion_answer_us_p50`` is the companion's work
+before its setpoint in the UDP lockstep flight (target ≤ 150 µs).
 """
 
 from __future__ import annotations
@@ -112,6 +115,7 @@ def main() -> None:
         "compute_us_p99": round(pct(udp.compute_us, 0.99), 1),
         "realtime_compute_us_p50": round(pct(rt.compute_us, 0.5), 1),
         "realtime_answer_us_p50": round(pct(rt.answer_us, 0.5), 1),
+        "companion_answer_us_p50": round(pct(udp.answer_us, 0.5), 1),
         "udp_realtime_factor_median": round(pct([r.realtime_factor for r in udps], 0.5), 2),
         "inprocess_realtime_factor_median": round(
             pct([r.realtime_factor for r in inprocs], 0.5), 2),
@@ -121,10 +125,10 @@ def main() -> None:
     n = len(udps)
     print(f"  UDP lockstep:        {out['udp_realtime_factor']:7.1f}× real time, best of {n} "
           f"({udp.wall_s:.2f} s wall; median {out['udp_realtime_factor_median']:.1f}×; "
-          f"target ≥ 50×)")
+          f"target ≥ 100×)")
     print(f"  in-process lockstep: {out['inprocess_realtime_factor']:7.1f}× real time, best of "
           f"{n} ({inproc.wall_s:.2f} s wall; median "
-          f"{out['inprocess_realtime_factor_median']:.1f}×)")
+          f"{out['inprocess_realtime_factor_median']:.1f}×; target ≥ 60×)")
     print(f"  real time, {a.realtime_s:g} s (companion in its own process, polling "
           f"{a.spin_ms:g} ms): added latency to "
           f"the plant median {out['added_latency_ms_p50']:.3f} ms, p99 "
@@ -132,7 +136,9 @@ def main() -> None:
     print(f"    to the applying 1 ms physics step: median {out['added_applied_ms_p50']:.3f} ms, "
           f"p99 {out['added_applied_ms_p99']:.3f} ms ({len(applied)} setpoints)")
     print(f"  companion compute: median {pct(udp.compute_us, 0.5):.0f} µs, p99 "
-          f"{out['compute_us_p99']:.0f} µs per frame (lockstep); in real time median "
+          f"{out['compute_us_p99']:.0f} µs per frame (lockstep), median "
+          f"{out['companion_answer_us_p50']:.0f} µs before the setpoint (target ≤ 150 µs); "
+          f"in real time median "
           f"{out['realtime_compute_us_p50']:.0f} µs, of which "
           f"{out['realtime_answer_us_p50']:.0f} µs before the setpoint")
     if a.json:

@@ -387,12 +387,14 @@ class CompanionNode:
         if latency is not None:
             self.stack.latency = latency
         out = self.last_output = self.stack.step(frame, mode, self._pilot_command(t), dt)
-        sup.takeoff_progress(out.estimate.altitude, self.stack.config.takeoff_altitude,
-                             self.status(t))
         if not sup.vehicle_failsafe:
             self._send_setpoint(msg.time_usec, out, mode)
         self._unfinished_us = (time.perf_counter() - started) * 1e6
         self.stats.answer_us.append(self._unfinished_us)
+        # the setpoint did not wait for it: it flew this frame's mode (the hand-over counts
+        # from the next frame, and the telemetry below tells it)
+        sup.takeoff_progress(out.estimate.altitude, self.stack.config.takeoff_altitude,
+                             self.status(t))
         self.stats.frames += 1
         if self.ground is not None:
             compute = self.stats.compute_us

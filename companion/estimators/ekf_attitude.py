@@ -210,7 +210,7 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, in
         H, R = b[1], b[3]
         y = (b[0] - b[2]).tolist()
     else:
-        H = np.vstack([b[1] for b in blocks])
+        H = np.concatenate([b[1] for b in blocks])  # the blocks' rows (each 2-D)
         n = H.shape[0]
         R = np.zeros((n, n))
         y = []

@@ -15,10 +15,14 @@ compiled functions with the same results as the Python ones:
   pieces read from ``Battery.segment`` and written as literals; checked against it at every
   breakpoint and between, or nothing is compiled.
 
-The generated module is written once to a cache folder named by the hash of its source
-(``$MAVHIL_CACHE_DIR``, else ``$XDG_CACHE_HOME/mavhil``, else ``~/.cache/mavhil``), and numba
-caches its machine code beside it (``cache=True``), so only the first plant of an airframe
-ever compiles (seconds); later ones load it (milliseconds). Without numba, with
+The source's numbers (the airframe's coefficients, the step, the wind: ``make_flight`` writes
+them as literals) become a tuple argument ``K`` (``K[i]`` holds the literal's exact double), so
+one compiled loop serves every airframe of the same shape: a sweep over mass, inertia, motor
+lag or wind speed compiles once, not once per point. The generated module is written once to a
+cache folder named by the hash of its source (``$MAVHIL_CACHE_DIR``, else
+``$XDG_CACHE_HOME/mavhil``, else ``~/.cache/mavhil``), and numba caches its machine code
+beside it (``cache=True``), so only the first plant of a shape ever compiles (seconds); later
+ones load it (a fraction of a second). Without numba, with
 ``MAVHIL_JIT=0``, or if anything here fails (no writable cache, a compile error), the caller
 keeps the Python loop: the flight is the same, only slower. numba is imported only here, when
 a plant builds its loop, never by ``mavhil sitl --help`` or the companion.
@@ -30,6 +34,7 @@ import hashlib
 import importlib.util
 import math
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -109,6 +114,23 @@ def hypot(a, b, c, d):
 '''
 
 
+#: a float literal as repr writes one (never part of a name: r00, av1x, q0S)
+_FLOAT = re.compile(r"(?<![\w.])(?:\d+\.\d*(?:e[-+]?\d+)?|\d+e[-+]?\d+)")
+
+
+def templated(source: str) -> tuple[str, tuple[float, ...]]:
+    """``source`` with each float literal replaced by ``K[i]`` and ``K`` appended to the
+    parameters of its function ``run``, and the literals' values (exact: repr round-trips)."""
+    values: list[float] = []
+
+    def constant(m: re.Match) -> str:
+        values.append(float(m.group(0)))
+        return f"K[{len(values) - 1}]"
+
+    head, sep, body = source.partition("):\n")
+    return head + ", K" + sep + _FLOAT.sub(constant, body), tuple(values)
+
+
 def jit_enabled() -> bool:
     """False when ``MAVHIL_JIT`` is 0 (or off/false/no): the plant keeps the Python loop."""
     return os.environ.get("MAVHIL_JIT", "1").strip().lower() not in ("0", "off", "false", "no")
@@ -164,7 +186,7 @@ def compile_flight(source: str, name: str, segment: Callable | None,
                    n_rotors: int) -> Callable | None:
     """The fused loop ``source`` (its function ``run``) compiled, or None (see the module
     docstring: then the caller keeps the Python loop). The compiled function takes the
-    Python loop's arguments, with ``omega`` and ``base`` as sequences of floats. It is
+    Python loop's arguments (``omega`` and ``base`` sequences of floats). It is
     compiled (or loaded from the cache) here, by one step of a hovering vehicle, so that the
     first frame of a flight does not wait for it."""
     if not jit_enabled() or segment is None:
@@ -176,11 +198,12 @@ def compile_flight(source: str, name: str, segment: Callable | None,
     table = segment_source(segment)
     if table is None:
         return None
-    module_source = (f'"""mavhil: the fused flight loop of {name}, compiled (sitl/jit.py).'
-                     f' Generated: do not edit."""\n'
+    shape, constants = templated(source)
+    module_source = ('"""mavhil: a fused flight loop, compiled (sitl/jit.py). Generated: do not'
+                     ' edit."""\n'
                      "from math import frexp, inf, ldexp, nan, sqrt\n\n"
                      "from numba import njit\n" + HYPOT_SOURCE + "\n\n" + table + "\n\n"
-                     + "@njit(cache=True)\n" + source)
+                     + "@njit(cache=True)\n" + shape)
     digest = hashlib.sha256(module_source.encode()).hexdigest()[:20]
     try:
         path = _written(cache_dir(), f"flight_{digest}.py", module_source)
@@ -192,13 +215,13 @@ def compile_flight(source: str, name: str, segment: Callable | None,
         lo, hi, oa, ob = segment(1.0)
         rotors = (0.0,) * n_rotors
         compiled(1, (0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), rotors,
-                 rotors, 1.0, float(oa), float(lo), float(hi), float(oa), float(ob))
+                 rotors, 1.0, float(oa), float(lo), float(hi), float(oa), float(ob), constants)
     except Exception:  # no cache folder, a numba that cannot compile it: the Python loop
         return None
 
     def run(n, y, omega, base, soc, v, lo, hi, oa, ob):
-        return compiled(n, y, tuple([float(w) for w in omega]),
-                        tuple([float(b) for b in base]), soc, v, lo, hi, oa, ob)
+        # tuples, not the plant's lists (numba would reflect a list back, each call)
+        return compiled(n, y, tuple(omega), tuple(base), soc, v, lo, hi, oa, ob, constants)
 
     run.source = source
     run.compiled = compiled

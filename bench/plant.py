@@ -3,8 +3,9 @@
 The vehicle starts hovering at 10 m and holds altitude with a hover-ish command (the motors'
 hover command plus a small altitude PD on truth, once per 20 ms frame, all motors equal);
 with all sensors on when sitl/sensors/suite.py provides ``SensorSuite`` (default config), else
-the physics alone. Rows: physics only, and physics + sensors (per step, all-in: motors, rigid
-body, battery, ground, sensor accumulation, and one ``sample`` per frame).
+the physics alone; the fused flight loop compiled as a lockstep plant has it (sitl/jit.py),
+``--python`` in Python. Rows: physics only, and physics + sensors (per step, all-in: motors,
+rigid body, battery, ground, sensor accumulation, and one ``sample`` per frame).
 
     .venv/bin/python bench/plant.py [--airframe quad-1250] [--seconds 60] [--json]
 
@@ -36,9 +37,10 @@ def make_suite(airframe, rate: float):
     return SensorSuite(airframe, rng=np.random.default_rng(1), physics_dt=1.0 / rate)
 
 
-def fly(airframe, seconds: float, rate: float, sensors) -> tuple[float, int, Plant]:
+def fly(airframe, seconds: float, rate: float, sensors,
+        compiled: bool = True) -> tuple[float, int, Plant]:
     plant = Plant(airframe, physics_rate=rate, sensors=sensors,
-                  initial=InitialState(p_w=(0.0, 0.0, -10.0)))
+                  initial=InitialState(p_w=(0.0, 0.0, -10.0)), compiled=compiled)
     motor, v_nom = airframe.motor, airframe.battery.nominal_v
     omega_h = airframe.hover_omega()
     frames = int(round(seconds / FRAME))
@@ -64,12 +66,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--repeat", type=int, default=3,
                     help="runs of each kind; the fastest is reported (other load on the machine)")
+    ap.add_argument("--python", action="store_true",
+                    help="the fused flight loop in Python (default: compiled, as a lockstep "
+                         "plant flies it: sitl/jit.py)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     airframe = load_airframe(args.airframe)
 
     def best(make_sensors):
-        runs = [fly(airframe, args.seconds, args.rate, make_sensors())
+        runs = [fly(airframe, args.seconds, args.rate, make_sensors(), not args.python)
                 for _ in range(max(1, args.repeat))]
         return min(runs, key=lambda r: r[0])
 

@@ -67,6 +67,7 @@ class PlantSpec:
     on_command_loss: str = "land"  # | "cut": with no setpoint (sitl/command_loss.py)
     utc_start_usec: int = DEFAULT_UTC_START_USEC  # px4-hil: UTC at plant time 0 (HIL_GPS,
     #                                               SYSTEM_TIME), µs since the Unix epoch
+    compiled: bool = False  # the flight loop compiled (Plant: a lockstep plant; the same flight)
 
 
 @dataclass
@@ -105,7 +106,8 @@ def build_plant(spec: PlantSpec, codec, source: str = "sitl") -> PlantRig:
     try:
         plant = Plant(frame, physics_rate=spec.physics_rate, wind=spec.wind.make(rng_wind),
                       disturbances=list(spec.disturbances), sensors=sensors,
-                      motor_gains=spec.motor_gains, initial=spec.initial)
+                      motor_gains=spec.motor_gains, initial=spec.initial,
+                      compiled=spec.compiled)
     except ValueError as exc:
         raise ConfigError(source, "initial", str(exc)) from None
     if spec.hold_hover:

@@ -258,7 +258,7 @@ def build(s: dict) -> Sitl:
                      command_timeout_s=s["command_timeout_s"], seed=s["seed"],
                      protocol=s["protocol"], report_latency=s["report_latency"],
                      on_command_loss=s["on_command_loss"],
-                     utc_start_usec=s["utc_start_usec"])
+                     utc_start_usec=s["utc_start_usec"], compiled=s["clock"] == "lockstep")
     signing = Signing.from_key_file(s["signing_key"]) if s["signing_key"] else None
     link = open_link(s["link"], source_system=1, source_component=1, signing=signing,
                      tlog=s["tlog"], timesync_period_s=None)

@@ -240,6 +240,7 @@ def _written(folder: Path, name: str, text: str) -> Path:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
+        os.chmod(tmp, 0o644)  # as any other module (mkstemp makes it private)
         if path.exists() and path.read_text() == text:
             os.unlink(tmp)
         else:

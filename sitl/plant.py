@@ -17,8 +17,8 @@ Fast path: while the rotors are fixed (not tilting), the motors open-loop, the a
 steady, no disturbance pulse pending and the vehicle airborne, steps 1–5 run inside one
 generated function per plant (sitl/dynamics.py ``make_flight``: the same equations, with the
 steps of a whole radio frame in one call and the sensor sums handed over once per call through
-``suite.accumulate_steps`` when the suite has it), compiled by numba where it is installed
-(sitl/jit.py: the same numbers, bit for bit). Everything else takes the general path;
+``suite.accumulate_steps`` when the suite has it), compiled by numba for a lockstep plant
+(``compiled``; sitl/jit.py: the same numbers, bit for bit). Everything else takes the general path;
 tests/sitl/test_flight_paths.py flies the two side by side.
 
 ``frame(frame_dt)`` runs the steps of one radio frame and returns the sensors' ``SensorFrame``.
@@ -101,14 +101,19 @@ class Plant:
     iterable of ``Disturbance``; ``sensors`` a suite with ``accumulate``/``sample`` (None:
     ``frame()`` reports ideal values from truth); ``motor_gains`` per-motor a_i;
     ``rotor_gyro`` the rotor gyroscopic term; ``initial`` an ``InitialState``; ``rng`` kept for
-    parts that draw noise (the plant's own physics draws none).
+    parts that draw noise (the plant's own physics draws none); ``compiled``: the fused loop
+    compiled by numba (sitl/jit.py: the same numbers; numba's import and the cached machine
+    code take a fraction of a second, a first compile seconds), for a plant that runs faster
+    than real time (lockstep); in real time the Python loop keeps up at a fraction of a core
+    and the plant starts at once.
     """
 
     def __init__(self, airframe: Airframe, *, physics_rate: float = 1000.0,
                  rng: np.random.Generator | None = None, wind: Wind | None = None,
                  disturbances: Disturbances | Iterable[Disturbance] | None = None,
                  sensors: Sensors | None = None, motor_gains: Sequence[float] | None = None,
-                 rotor_gyro: bool = True, initial: InitialState | None = None):
+                 rotor_gyro: bool = True, initial: InitialState | None = None,
+                 compiled: bool = False):
         if not (math.isfinite(physics_rate) and physics_rate > 0.0):
             raise ValueError(f"physics_rate must be > 0 Hz, got {physics_rate!r}")
         self.airframe = airframe
@@ -144,7 +149,7 @@ class Plant:
         if not airframe.tilting and self._static_wind is not None:
             self._flight = make_flight(airframe, self.dt, rotor_gyro=rotor_gyro,
                                        wind_w=self._static_wind, sums=sensors is not None,
-                                       segment=self.battery.segment)
+                                       segment=self.battery.segment, compiled=compiled)
         self._disturbed_until = (self.disturbances.end if self._has_disturbances
                                  else -math.inf)
         self._steps = 0

@@ -40,7 +40,7 @@ import socket
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -149,9 +149,11 @@ def plant_spec(sc: Scenario) -> PlantSpec:
         report_latency=v.report_latency, on_command_loss=v.on_command_loss)
 
 
-def build_plant(scenario: Scenario, codec: Codec) -> PlantRig:
-    """The scenario's plant rig, errors naming the scenario file."""
-    return sitl_assembly.build_plant(plant_spec(scenario), codec, scenario.source_file)
+def build_plant(scenario: Scenario, codec: Codec, compiled: bool = False) -> PlantRig:
+    """The scenario's plant rig, errors naming the scenario file; ``compiled``: its flight
+    loop compiled (a lockstep flight: sitl/jit.py, the same numbers)."""
+    spec = replace(plant_spec(scenario), compiled=compiled)
+    return sitl_assembly.build_plant(spec, codec, scenario.source_file)
 
 
 # ---------------------------------------------------------------- in-process links
@@ -494,7 +496,7 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
                                   source_system=255, source_component=190, tlog=tlog("gcs"),
                                   timesync_period_s=None, stats=False, wrap=gated))
     _check_params(sc, node)
-    rig = build_plant(sc, plant_link.codec)
+    rig = build_plant(sc, plant_link.codec, compiled=clock_kind == "lockstep")
     log = FlightLog()
     gcs = ScriptedGcs(sc, gcs_link, lambda: sync(), log, period)
     recorder = _Recorder(sc, rig, gcs, clock, progress)

@@ -53,13 +53,10 @@ def fly(plant: Plant, cmds) -> list:
     return out
 
 
-def plant(name: str, sensors: bool, *, fused: bool = True, compiled: bool = True,
-          monkeypatch=None) -> Plant:
+def plant(name: str, sensors: bool, *, fused: bool = True, compiled: bool = False) -> Plant:
     af = load_airframe(name)
-    if monkeypatch is not None:
-        monkeypatch.setenv("MAVHIL_JIT", "1" if compiled else "0")
     suite = SensorSuite(af, rng=np.random.default_rng(7), physics_dt=0.001) if sensors else None
-    p = Plant(af, sensors=suite, initial=InitialState(p_w=(0.0, 0.0, -20.0)))
+    p = Plant(af, sensors=suite, initial=InitialState(p_w=(0.0, 0.0, -20.0)), compiled=compiled)
     if not fused:
         p._flight = None  # every step along the general path
     return p
@@ -71,11 +68,11 @@ def state(truth) -> np.ndarray:
 
 
 @pytest.mark.parametrize("sensors", [False, True])
-def test_fused_loop_and_general_step_fly_the_same_trajectory(sensors, monkeypatch):
+def test_fused_loop_and_general_step_fly_the_same_trajectory(sensors):
     af = load_airframe("quad-1250")
     cmds = commands(af, 200)  # 4 s
-    fused = plant("quad-1250", sensors, monkeypatch=monkeypatch)
-    general = plant("quad-1250", sensors, fused=False, monkeypatch=monkeypatch)
+    fused = plant("quad-1250", sensors)
+    general = plant("quad-1250", sensors, fused=False)
     steps = []
     original = general._step
     general._step = lambda: steps.append(1) or original()
@@ -92,9 +89,10 @@ def test_the_compiled_loop_gives_the_python_loops_numbers_bit_for_bit(monkeypatc
     pytest.importorskip("numba")
     af = load_airframe("quad-1250")
     cmds = commands(af, 250)
-    compiled = plant("quad-1250", True, monkeypatch=monkeypatch)
+    monkeypatch.delenv("MAVHIL_JIT", raising=False)
+    compiled = plant("quad-1250", True, compiled=True)
     assert hasattr(compiled._flight, "compiled"), "numba is there: the loop is compiled"
-    python = plant("quad-1250", True, compiled=False, monkeypatch=monkeypatch)
+    python = plant("quad-1250", True)
     assert not hasattr(python._flight, "compiled")
     for (ta, fa), (tb, fb) in zip(fly(compiled, cmds), fly(python, cmds)):
         assert ta == tb and fa == fb
@@ -133,5 +131,19 @@ def test_the_battery_table_is_the_batterys_curve():
 
 def test_without_numba_the_plant_keeps_the_python_loop(monkeypatch):
     monkeypatch.setenv("MAVHIL_JIT", "0")
-    p = plant("quad-1250", False)
+    p = plant("quad-1250", False, compiled=True)
     assert p._flight is not None and not hasattr(p._flight, "compiled")
+
+
+def test_a_real_time_plant_starts_without_compiling_and_a_lockstep_one_compiles(monkeypatch):
+    """A plant in real time keeps up in Python and must answer at once (a ground station
+    waits for it: ``mavhil sitl``, ``mavhil up``); a lockstep one runs faster than real time
+    and takes the compiled loop (``PlantSpec.compiled``: testbed/run.py's lockstep flights,
+    ``mavhil sitl --clock lockstep``)."""
+    pytest.importorskip("numba")
+    monkeypatch.delenv("MAVHIL_JIT", raising=False)
+    from mavhil.link import Codec
+    from sitl.assembly import PlantSpec, build_plant
+    assert not hasattr(build_plant(PlantSpec(), Codec(1, 1)).plant._flight, "compiled")
+    rig = build_plant(PlantSpec(compiled=True), Codec(1, 1))
+    assert hasattr(rig.plant._flight, "compiled")

@@ -149,9 +149,10 @@ def plant_spec(sc: Scenario) -> PlantSpec:
         report_latency=v.report_latency, on_command_loss=v.on_command_loss)
 
 
-def build_plant(scenario: Scenario, codec: Codec, compiled: bool = False) -> PlantRig:
-    """The scenario's plant rig, errors naming the scenario file; ``compiled``: its flight
-    loop compiled (a lockstep flight: sitl/jit.py, the same numbers)."""
+def build_plant(scenario: Scenario, codec: Codec, compiled: bool = True) -> PlantRig:
+    """The scenario's plant rig, errors naming the scenario file; its flight loop compiled
+    (sitl/jit.py, the same numbers: a scripted flight runs faster than real time, and its
+    plant is built before the flight's clock starts)."""
     spec = replace(plant_spec(scenario), compiled=compiled)
     return sitl_assembly.build_plant(spec, codec, scenario.source_file)
 
@@ -496,7 +497,7 @@ def _run(sc: Scenario, in_process: bool, tlog_dir, progress: bool, period: int,
                                   source_system=255, source_component=190, tlog=tlog("gcs"),
                                   timesync_period_s=None, stats=False, wrap=gated))
     _check_params(sc, node)
-    rig = build_plant(sc, plant_link.codec, compiled=clock_kind == "lockstep")
+    rig = build_plant(sc, plant_link.codec)
     log = FlightLog()
     gcs = ScriptedGcs(sc, gcs_link, lambda: sync(), log, period)
     recorder = _Recorder(sc, rig, gcs, clock, progress)

@@ -138,7 +138,7 @@ def test_without_numba_the_plant_keeps_the_python_loop(monkeypatch):
 def test_a_real_time_plant_starts_without_compiling_and_a_lockstep_one_compiles(monkeypatch):
     """A plant in real time keeps up in Python and must answer at once (a ground station
     waits for it: ``mavhil sitl``, ``mavhil up``); a lockstep one runs faster than real time
-    and takes the compiled loop (``PlantSpec.compiled``: testbed/run.py's lockstep flights,
+    and takes the compiled loop (``PlantSpec.compiled``: testbed/run.py's scripted flights,
     ``mavhil sitl --clock lockstep``)."""
     pytest.importorskip("numba")
     monkeypatch.delenv("MAVHIL_JIT", raising=False)

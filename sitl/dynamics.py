@@ -505,5 +505,5 @@ def make_flight(airframe: Airframe, h: float, *, rotor_gyro: bool = True,
     exec(compile(source, f"<flight {airframe.name}>", "exec"), namespace)
     fn = namespace["run"]
     fn.source = source
-    fast = compile_flight(source, airframe.name, segment, n) if compiled else None
+    fast = compile_flight(source, segment, n) if compiled else None
     return fast if fast is not None else fn

@@ -182,8 +182,7 @@ def segment_source(segment: Callable[[float], tuple]) -> str | None:
     return source
 
 
-def compile_flight(source: str, name: str, segment: Callable | None,
-                   n_rotors: int) -> Callable | None:
+def compile_flight(source: str, segment: Callable | None, n_rotors: int) -> Callable | None:
     """The fused loop ``source`` (its function ``run``) compiled, or None (see the module
     docstring: then the caller keeps the Python loop). The compiled function takes the
     Python loop's arguments (``omega`` and ``base`` sequences of floats). It is
@@ -192,32 +191,9 @@ def compile_flight(source: str, name: str, segment: Callable | None,
     if not jit_enabled() or segment is None:
         return None
     try:
-        import numba  # noqa: F401
-    except ImportError:
-        return None
-    table = segment_source(segment)
-    if table is None:
-        return None
-    shape, constants = templated(source)
-    module_source = ('"""mavhil: a fused flight loop, compiled (sitl/jit.py). Generated: do not'
-                     ' edit."""\n'
-                     "from math import frexp, inf, ldexp, nan, sqrt\n\n"
-                     "from numba import njit\n" + HYPOT_SOURCE + "\n\n" + table + "\n\n"
-                     + "@njit(cache=True)\n" + shape)
-    digest = hashlib.sha256(module_source.encode()).hexdigest()[:20]
-    try:
-        path = _written(cache_dir(), f"flight_{digest}.py", module_source)
-        spec = importlib.util.spec_from_file_location(f"mavhil_flight_{digest}", path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = module
-        spec.loader.exec_module(module)
-        compiled = module.run
-        lo, hi, oa, ob = segment(1.0)
-        rotors = (0.0,) * n_rotors
-        compiled(1, (0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), rotors,
-                 rotors, 1.0, float(oa), float(lo), float(hi), float(oa), float(ob), constants)
-    except Exception:  # no cache folder, a numba that cannot compile it: the Python loop
-        return None
+        compiled, constants = _compiled(source, segment, n_rotors)
+    except Exception:  # no numba, no cache folder, a numba that cannot compile it, a battery
+        return None    # curve the table cannot hold: the Python loop
 
     def run(n, y, omega, base, soc, v, lo, hi, oa, ob):
         # tuples, not the plant's lists (numba would reflect a list back, each call)
@@ -226,6 +202,33 @@ def compile_flight(source: str, name: str, segment: Callable | None,
     run.source = source
     run.compiled = compiled
     return run
+
+
+def _compiled(source: str, segment: Callable, n_rotors: int):
+    """(the compiled ``run``, its constants ``K``), compiled or loaded and called once;
+    raises where it cannot be (compile_flight then keeps the Python loop)."""
+    import numba  # noqa: F401  (here only: a plant that compiles)
+    table = segment_source(segment)
+    if table is None:
+        raise ValueError("the battery curve is not a table of pieces")
+    shape, constants = templated(source)
+    module_source = ('"""mavhil: a fused flight loop, compiled (sitl/jit.py). Generated: do not'
+                     ' edit."""\n'
+                     "from math import frexp, inf, ldexp, nan, sqrt\n\n"
+                     "from numba import njit\n" + HYPOT_SOURCE + "\n\n" + table + "\n\n"
+                     + "@njit(cache=True)\n" + shape)
+    digest = hashlib.sha256(module_source.encode()).hexdigest()[:20]
+    path = _written(cache_dir(), f"flight_{digest}.py", module_source)
+    spec = importlib.util.spec_from_file_location(f"mavhil_flight_{digest}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    compiled = module.run
+    lo, hi, oa, ob = segment(1.0)
+    rotors = (0.0,) * n_rotors
+    compiled(1, (0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), rotors,
+             rotors, 1.0, float(oa), float(lo), float(hi), float(oa), float(ob), constants)
+    return compiled, constants
 
 
 def _written(folder: Path, name: str, text: str) -> Path:

@@ -1,6 +1,8 @@
 """``mavhil fly SCENARIO``: a scripted, deterministic flight, scored against its criteria.
 
-SCENARIO is a TOML file or the name of a bundled one (``mavhil fly --list``). The plant, the
+SCENARIO is a TOML file or the name of a bundled one (``mavhil fly --list``); ``--override
+PATH=VALUE`` sets any of its fields first (testbed/overrides.py: how a campaign's flight is
+flown again alone). The plant, the
 companion and a scripted ground station run in lockstep over loopback UDP (``--in-process``:
 the same without sockets); the flight is scored from the plant's truth (testbed/
 score.py) and printed as a table, or with ``--json`` as one JSON object whose top-level
@@ -17,11 +19,12 @@ import numpy as np
 
 from companion import registry
 from mavhil.geometry import quat_to_euler
+from testbed.overrides import parse_override
 from testbed.run import run_scenario
 from testbed.scenario import bundled_scenarios, load_scenario, with_companion
 from testbed.score import altitude_targets, references, score, summary_table, to_jsonable
 
-__all__ = ["add_arguments", "run", "plot"]
+__all__ = ["add_arguments", "run", "plot", "add_override_argument", "overrides_of"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,6 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="no sockets: plant, companion and ground station in one thread")
     p.add_argument("--tlog", metavar="DIR", default=None,
                    help="keep the MAVLink logs of every link in DIR")
+    add_override_argument(p)
     add_companion_arguments(p)
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="draw attitude, altitude, motors, latency and the path (matplotlib)")
@@ -49,13 +53,27 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.plot:
         require_matplotlib()  # fail before flying, not after
-    sc = companion_overrides(load_scenario(args.scenario), args)
+    sc = companion_overrides(load_scenario(args.scenario, overrides_of(args)), args)
     result = run_scenario(sc, in_process=args.in_process, tlog_dir=args.tlog,
                           progress=sys.stderr.isatty())
     report = score(result)
     report_out(args, lambda: to_jsonable(report), lambda: summary_table(report),
                lambda: plot(result, args.plot))
     return 0 if report["passed"] else 1
+
+
+def add_override_argument(p: argparse.ArgumentParser) -> None:
+    """``--override PATH=VALUE``, repeatable: set a field of the scenario file first."""
+    p.add_argument("--override", action="append", default=[], metavar="PATH=VALUE",
+                   help="set a field of the scenario before it is read, e.g. "
+                        "vehicle.mass_scale=1.2, link.up.latency_ms=60, seed=3, "
+                        "'disturbance[0].axis=[0, 1, 0]' (TOML values; a bare word is a "
+                        "string); repeatable, applied in order (testbed/overrides.py)")
+
+
+def overrides_of(args: argparse.Namespace) -> list:
+    """The (PATH, value) pairs of the ``--override`` flags; ConfigError for a malformed one."""
+    return [parse_override(text) for text in getattr(args, "override", None) or ()]
 
 
 def add_companion_arguments(p: argparse.ArgumentParser) -> None:

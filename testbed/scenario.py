@@ -19,6 +19,8 @@ Layout (every table optional except ``duration_s``)::
     mass_scale = 1.0               # plant mass = scale · nominal
     inertia_scale = 1.0            # a number or [x, y, z]
     motor_gains = [1, 1, 1, 0.7]   # a_i, default the airframe's motor.gain
+    motor_scale = [1, 1, 1, 0.7]   # or: a_i = scale_i · the airframe's motor.gain (a weak
+                                   #   motor on any airframe); not with motor_gains
     sensors = "realistic"          # | "ideal"
     physics_rate = 1000.0          # Hz
     command_timeout_s = 0.5
@@ -56,6 +58,11 @@ Layout (every table optional except ``duration_s``)::
                                    # | "dryden" (mean, sigma, length, airspeed)
     [[disturbance]]                # rectangular pulses (sitl/environment.py Disturbance)
     start = 5.0; duration = 0.2; torque_b = [0.05, 0, 0]; force_b = [0, 0, 0]
+    # or an upset: instead of torque_b, a torque doublet (+τ for the first half, −τ for the
+    # second) that alone (no control, from rest) turns the body by upset_deg about the body
+    # axis `axis` and leaves it there at rest, for the plant's inertia (nominal ·
+    # inertia_scale): |τ| = 4 J_n θ / duration², J_n = nᵀ J n
+    start = 1.5; duration = 0.1; upset_deg = 45.0; axis = [1, 0, 0]
 
     [trajectory]                   # the tilting tri-rotor's reference (companion/trajectory.py)
     kind = "ellipse"               # | "zigzag" | "attitude-hover"
@@ -116,7 +123,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 from companion import registry
 from companion.trajectory import KINDS as TRAJECTORY_KINDS
@@ -127,11 +134,13 @@ from mavhil.contract import MODE_NAMES
 from mavhil.errors import ConfigError
 from mavhil.geometry import euler_to_quat
 from sitl.environment import WIND_KINDS, Disturbance, WindSpec
+from testbed.overrides import apply_overrides
 
 __all__ = ["Scenario", "VehicleSpec", "CompanionSpec", "GcsSpec", "LinkSpec", "ChannelSpec",
            "InitialSpec", "Event", "ScoringSpec", "Criterion", "load_scenario",
            "bundled_scenarios", "scenario_path", "parse_scenario", "with_companion",
-           "TrajectorySpec", "ACTIONS", "MODES"]
+           "TrajectorySpec", "ACTIONS", "MODES", "plant_inertia", "upset_torque",
+           "scenario_table"]
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 ACTIONS = ("arm", "disarm", "kill", "takeoff", "land", "mode", "pilot", "ramp", "attitude",
@@ -151,6 +160,8 @@ class VehicleSpec:
     mass_scale: float = rule(1.0, gt=0.0)
     inertia_scale: tuple[float, float, float] = rule((1.0, 1.0, 1.0), gt=0.0, scalar=True)
     motor_gains: tuple[float, ...] | None = rule(None, gt=0.0)
+    # a_i relative to the airframe's motor.gain; resolved into motor_gains when read
+    motor_scale: tuple[float, ...] | None = rule(None, gt=0.0)
     sensors: str = rule("realistic", choices=SENSOR_MODELS)
     physics_rate: float = rule(1000.0, gt=0.0, unit="Hz")
     command_timeout_s: float = rule(0.5, gt=0.0, unit="s")
@@ -312,11 +323,35 @@ def _vehicle(r: Table) -> VehicleSpec:
         raise r.error("airframe", str(exc)) from None
     except (FileNotFoundError, KeyError, ValueError) as exc:
         raise r.error("airframe", f"cannot load {spec.airframe!r}: {exc}") from None
-    gains = spec.motor_gains
-    if gains is not None and len(gains) != frame.n_rotors:
-        raise r.error("motor_gains", f"needs {frame.n_rotors} gains for {spec.airframe}, got "
-                                     f"{len(gains)}")
+    for key in ("motor_gains", "motor_scale"):
+        gains = getattr(spec, key)
+        if gains is not None and len(gains) != frame.n_rotors:
+            raise r.error(key, f"needs {frame.n_rotors} gains for {spec.airframe}, got "
+                               f"{len(gains)}")
+    if spec.motor_scale is not None:
+        if spec.motor_gains is not None:
+            raise r.error("motor_scale", "give motor_gains or motor_scale, not both")
+        spec = replace(spec, motor_gains=tuple(frame.motor.gain * s for s in spec.motor_scale))
     return spec
+
+
+def plant_inertia(vehicle: VehicleSpec) -> tuple[float, float, float]:
+    """The plant's principal inertia (kg·m², body axes): the airframe's · inertia_scale."""
+    nominal = vehicle.nominal_airframe().inertia
+    return tuple(j * s for j, s in zip(nominal, vehicle.inertia_scale))
+
+
+def upset_torque(upset_deg: float, axis, duration: float, inertia) -> tuple[float, float, float]:
+    """The body torque τ (N·m, FRD) of an upset doublet, +τ for ``duration``/2 then −τ for as
+    long, that alone turns a body at rest by ``upset_deg`` about the body ``axis`` and leaves
+    it at rest: each half turns it by ``τ (d/2)² / (2 J_n)``, so ``τ = 4 J_n θ / d²`` along n,
+    with J_n = nᵀ diag(inertia) n. A controlled vehicle fights it, so it tilts less, by as much
+    as its loop reacts within the doublet (the flight's max_tilt_deg says how far it went)."""
+    norm = math.sqrt(sum(a * a for a in axis))
+    n = [a / norm for a in axis]
+    j_n = sum(j * a * a for j, a in zip(inertia, n))
+    tau = 4.0 * j_n * math.radians(upset_deg) / duration ** 2
+    return tuple(tau * a for a in n)
 
 
 def _companion(r: Table, airframe: Airframe) -> CompanionSpec:
@@ -384,13 +419,31 @@ def _wind(r: Table) -> WindSpec:
     return spec
 
 
-def _pulse(r: Table) -> Disturbance:
-    """One ``[[disturbance]]`` pulse: start (s), duration (s), force_b (N), torque_b (N·m)."""
-    spec = Disturbance(start=r.number("start", ge=0.0), duration=r.number("duration", gt=0.0),
-                     force_b=r.vector("force_b", (0.0, 0.0, 0.0)),
-                     torque_b=r.vector("torque_b", (0.0, 0.0, 0.0)))
+def _pulses(r: Table, inertia) -> tuple[Disturbance, ...]:
+    """One ``[[disturbance]]``: a pulse of start (s), duration (s), force_b (N) and torque_b
+    (N·m); or an upset (``upset_deg`` about the body ``axis``): two pulses of ±τ, each half
+    the duration (:func:`upset_torque` for the plant's ``inertia``), the force on the first."""
+    start, duration = r.number("start", ge=0.0), r.number("duration", gt=0.0)
+    upset = r.number("upset_deg", None, gt=0.0, hi=180.0)
+    force = r.vector("force_b", (0.0, 0.0, 0.0))
+    if upset is None:
+        if r.has("axis"):
+            raise r.error("axis", "only with upset_deg")
+        pulses = (Disturbance(start=start, duration=duration, force_b=force,
+                              torque_b=r.vector("torque_b", (0.0, 0.0, 0.0))),)
+    else:
+        if r.has("torque_b"):
+            raise r.error("upset_deg", "give torque_b or upset_deg, not both")
+        axis = r.vector("axis", (1.0, 0.0, 0.0))
+        if math.sqrt(sum(a * a for a in axis)) < 1e-9:
+            raise r.error("axis", "must not be zero")
+        tau = upset_torque(upset, axis, duration, inertia)
+        half = 0.5 * duration
+        pulses = (Disturbance(start=start, duration=half, force_b=force, torque_b=tau),
+                  Disturbance(start=start + half, duration=half,
+                              torque_b=tuple(-x for x in tau)))
     r.done()
-    return spec
+    return pulses
 
 
 def _initial(r: Table, position=(0.0, 0.0, 0.0)) -> InitialSpec:
@@ -557,13 +610,14 @@ def parse_scenario(data: dict, source: str, default_name: str = "scenario") -> S
     r = Table(data, source)
     duration = r.number("duration_s", gt=0.0, unit="s")
     name = r.text("name", default_name)
-    pulses = tuple(_pulse(p) for p in r.tables("disturbance"))
+    vehicle = _vehicle(r.sub("vehicle"))
+    inertia = plant_inertia(vehicle)
+    pulses = tuple(d for p in r.tables("disturbance") for d in _pulses(p, inertia))
     events = _timeline(r, duration)
     gcs = r.sub("gcs").read(GcsSpec)
     _check_sticks(r, gcs, events)
     segments = {"start", *(e.name for e in events)}
     criteria = tuple(_criterion(c, segments) for c in r.tables("criteria"))
-    vehicle = _vehicle(r.sub("vehicle"))
     airframe = vehicle.nominal_airframe()
     trajectory = None
     if r.has("trajectory"):
@@ -598,14 +652,23 @@ def scenario_path(name_or_path: str | Path) -> Path:
     return SCENARIO_DIR / f"{name_or_path}.toml"
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A scenario file by path, or a bundled one by name (``pi4-recovery``)."""
+def load_scenario(name_or_path: str | Path, overrides: Iterable[tuple[str, Any]] = ()
+                  ) -> Scenario:
+    """A scenario file by path, or a bundled one by name (``pi4-recovery``), with the
+    ``(PATH, value)`` overrides set into its table first (testbed/overrides.py)."""
+    data, source, stem = scenario_table(name_or_path)
+    return parse_scenario(apply_overrides(data, overrides), source, stem)
+
+
+def scenario_table(name_or_path: str | Path) -> tuple[dict, str, str]:
+    """The TOML table of a scenario file (path or bundled name), its source for errors and
+    its stem (the default name)."""
     path = scenario_path(name_or_path)
     if not path.exists():
         known = ", ".join(bundled_scenarios())
         raise ConfigError(str(path), "scenario", f"file not found (bundled: {known})")
     data, source = load_toml(path, "scenario")
-    return parse_scenario(data, source, path.stem)
+    return data, source, path.stem
 
 
 def bundled_scenarios() -> list[str]:

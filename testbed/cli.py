@@ -23,6 +23,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "gcs": ("gcs.cli", "the pilot console (Textual): fly by tilt, telemetry, parameters"),
     "fly": ("testbed.fly_cli", "a scripted, deterministic flight scored against its criteria"),
     "latency": ("testbed.latency_cli", "sweep a radio impairment: where the loop degrades"),
+    "campaign": ("testbed.campaign_cli", "fly thousands of scored flights over the envelope, on "
+                                         "Dask; report"),
     "airframes": ("testbed.airframes_cli", "list the bundled airframes and their key figures"),
     "modes": ("testbed.modes_cli", "the flight modes and their numbers for other ground stations"),
 }

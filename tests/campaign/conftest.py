@@ -1,0 +1,77 @@
+"""Shared by the campaign tests: a small campaign of short airborne hovers written to a
+folder, and one embedded Dask LocalCluster for the module that asks for it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
+
+HOVER = """
+name = "hover"
+duration_s = {duration}
+seed = 1
+[vehicle]
+airframe = "quad-1250"
+[companion]
+estimator = "complementary"
+controller = "quaternion"
+[link]
+latency_ms = 20.0
+[initial]
+position = [0, 0, -5]
+mode = "ALT_HOLD"
+pilot = [0, 0, 0.5, 0]
+[[timeline]]
+t = 0.2
+action = "pilot"
+x = 0.3
+name = "tilt"
+[[criteria]]
+metric = "flight.crashed"
+equals = false
+[[criteria]]
+metric = "tilt.tilt.rise_time_s"
+max = 0.5
+"""
+
+CAMPAIGN = """
+name = "small"
+seed = 7
+seeds = {seeds}
+[axes]
+controller = ["quaternion", "pid"]
+latency_ms = {latency}
+[[family]]
+name = "hover"
+scenario = "hover.toml"
+[[family]]
+name = "heavy"
+scenario = "hover.toml"
+seeds = [4]
+[family.axes]
+mass_scale = {{ uniform = [0.9, 1.1] }}
+"""
+
+
+def write_campaign(folder: Path, *, duration: float = 0.8, seeds: int = 2,
+                   latency: str = "[20.0, 60.0]", extra: str = "", criteria: str = "") -> Path:
+    """The small campaign (2 controllers × 2 latencies × 2 seeds of ``hover``, and 2 × 2 × 1
+    of ``heavy`` with a drawn mass error: 12 flights) in ``folder``, ``criteria`` added to
+    the hover's; returns its path."""
+    (folder / "hover.toml").write_text(HOVER.format(duration=duration) + criteria)
+    path = folder / "small.toml"
+    path.write_text(CAMPAIGN.format(seeds=seeds, latency=latency) + extra)
+    return path
+
+
+@pytest.fixture(scope="module")
+def local_client():
+    """A Dask client of an embedded LocalCluster (2 single-threaded worker processes on
+    127.0.0.1), ended after the module."""
+    from testbed.campaign.runner import cluster_client
+
+    with cluster_client(workers=2) as client:
+        yield client

@@ -25,6 +25,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "latency": ("testbed.latency_cli", "sweep a radio impairment: where the loop degrades"),
     "campaign": ("testbed.campaign_cli", "fly thousands of scored flights over the envelope, on "
                                          "Dask; report"),
+    "tune": ("testbed.tune_cli", "search a control law's gains over a small campaign; write "
+                                 "a parameter file"),
     "airframes": ("testbed.airframes_cli", "list the bundled airframes and their key figures"),
     "modes": ("testbed.modes_cli", "the flight modes and their numbers for other ground stations"),
 }

@@ -8,7 +8,8 @@ Ports, all on 127.0.0.1: the vehicle link on ``--vehicle-port`` (14540), the con
 ``--gcs-extra-port`` (14550): the companion sends its telemetry there too, where
 QGroundControl listens by default and MAVProxy with ``--master=udpin:127.0.0.1:14550``; their
 commands are obeyed as the console's. Other ports let several stacks run side by side.
-``--controller`` / ``--estimator`` name what the companion flies (companion/registry.py:
+``--params FILE`` is the companion's parameter file (``mavhil tune`` writes one), checked
+before any child starts. ``--controller`` / ``--estimator`` name what the companion flies (companion/registry.py:
 bundled, an installed entry point, or ``module:factory``); both are checked for the airframe,
 and the ports this binds for being free, before any child starts: a bad name or a busy port is
 one line and exit 2.
@@ -51,6 +52,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from companion.assembly import CompanionSpec, build_node
 from gcs.app import run_gcs
 from mavhil.airframe import load_airframe
 from mavhil.errors import ConfigError, LinkError
@@ -60,7 +62,8 @@ from testbed.fly_cli import add_companion_arguments
 from testbed.scenario import check_companion_name
 
 __all__ = ["add_arguments", "run", "Children", "companion_choice", "check_ports",
-           "gcs_links", "busy_ports", "joining", "signing_key", "child_commands", "signed"]
+           "gcs_links", "busy_ports", "joining", "signing_key", "child_commands", "signed",
+           "params_flags"]
 
 HOST = "127.0.0.1"
 QGC_PORT = 14550  # where QGroundControl listens by default
@@ -89,6 +92,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                            "first use ($XDG_CONFIG_HOME/mavhil/ when set)")
     sign.add_argument("--no-signing", action="store_true",
                       help="sign nothing: every program on the machine may command the vehicle")
+    p.add_argument("--params", default=None, metavar="FILE",
+                   help="the companion's parameter file (mavhil companion --params: loaded at "
+                        "start, saved on PARAM_SET), e.g. the gains mavhil tune wrote")
     p.add_argument("--log-dir", default=None, help="children's output (default: a temp folder)")
     p.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
                    help="extra argument for mavhil sitl (repeatable), e.g. --sitl-arg=--jitter-ms=5")
@@ -144,6 +150,21 @@ def companion_choice(args: argparse.Namespace) -> list[str]:
             check_companion_name(key, name, airframe, f"--{key}", key)
             flags += [f"--{key}", name]
     return flags
+
+
+def params_flags(args: argparse.Namespace) -> list[str]:
+    """The companion child's ``--params FILE`` (none without ``--params``); a file that
+    exists is loaded into the companion ``up`` will start first, so an unknown name or a
+    value out of range is a ConfigError naming the file and the parameter before any child
+    starts (a missing file is the companion's to create on the first PARAM_SET)."""
+    path = getattr(args, "params", None)
+    if not path:
+        return []
+    if Path(path).exists():
+        spec = CompanionSpec(airframe=args.airframe, controller=args.controller,
+                             estimator=args.estimator, output=args.output)
+        build_node(spec, None, None, params_path=path)
+    return ["--params", str(Path(path).resolve())]
 
 
 def _last_line(path: Path) -> str:
@@ -226,7 +247,7 @@ def child_commands(args: argparse.Namespace, key: Path | None) -> dict[str, list
     return {
         "companion": ["companion", "--vehicle", f"udpin:{vehicle}", *gcs_links(args),
                       "--airframe", args.airframe, *companion_choice(args), "--output",
-                      args.output, *signing],
+                      args.output, *signing, *params_flags(args)],
         "sitl": ["sitl", "--link", f"udpout:{vehicle}", "--airframe", args.airframe,
                  "--latency-ms", str(args.latency_ms), "--loss", str(args.loss),
                  "--baud", str(args.baud), "--seed", str(args.seed), *signing, *args.sitl_arg],
@@ -235,6 +256,7 @@ def child_commands(args: argparse.Namespace, key: Path | None) -> dict[str, list
 
 def run(args: argparse.Namespace) -> int:
     companion_choice(args)  # a bad name before anything else
+    params_flags(args)  # and a bad parameter file
     check_ports(args)
     busy = busy_ports(args)
     if busy:

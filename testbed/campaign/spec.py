@@ -61,7 +61,7 @@ from testbed.scenario import SCENARIO_DIR, parse_scenario, scenario_path, scenar
 
 __all__ = ["ALIASES", "Axis", "Grid", "Choice", "Uniform", "Family", "Slice", "CampaignSpec",
            "Flight", "load_campaign", "parse_campaign", "expand", "select", "sample",
-           "scenario_hash"]
+           "scenario_hash", "make_flight", "family_of"]
 
 _EACH_WAY = ("latency_ms", "jitter_ms", "loss", "burst_ms", "baud", "corrupt")
 #: axis name → the scenario fields it sets
@@ -458,17 +458,32 @@ def expand(spec: CampaignSpec) -> list[Flight]:
                 for a in fam.axes:
                     if a.random:
                         values[a.name] = a.kind.draw(rng)
-                overrides = _overrides(fam.axes, values, seed)
-                data = apply_overrides(fam.data, overrides)
-                h = scenario_hash(data)
-                if h in seen:
+                flight = make_flight(spec.name, fam, tuple((a.name, values[a.name])
+                                                           for a in fam.axes),
+                                     _overrides(fam.axes, values, seed), seed)
+                if flight.scenario_hash in seen:
                     continue
-                seen.add(h)
-                flights.append(Flight(
-                    campaign=spec.name, family=fam.name, base=fam.base, source=fam.source,
-                    stem=fam.stem, axes=tuple((a.name, values[a.name]) for a in fam.axes),
-                    seed=seed, overrides=tuple(overrides), scenario_hash=h, data=data))
+                seen.add(flight.scenario_hash)
+                flights.append(flight)
     return flights
+
+
+def make_flight(campaign: str, family: Family, axes: tuple, overrides: list, seed: int
+                ) -> Flight:
+    """The flight of ``family``'s base scenario with ``overrides`` (seed included) set."""
+    data = apply_overrides(family.data, overrides)
+    return Flight(campaign=campaign, family=family.name, base=family.base,
+                  source=family.source, stem=family.stem, axes=axes, seed=seed,
+                  overrides=tuple(overrides), scenario_hash=scenario_hash(data), data=data)
+
+
+def family_of(name: str, scenario: str, folder: Path = Path(".")) -> Family:
+    """A family of one base scenario (a path, or a bundled name) with no axes: flights made
+    by :func:`make_flight` (``mavhil tune``'s)."""
+    path = _base_path(scenario, folder)
+    data, source, stem = scenario_table(path)
+    return Family(name=name, base=_as_command_path(path, scenario), source=source, stem=stem,
+                  data=data)
 
 
 def _matches(flight: Flight, conds) -> bool:

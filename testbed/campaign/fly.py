@@ -35,8 +35,8 @@ from typing import Any
 
 from testbed.campaign.spec import Flight
 
-__all__ = ["fly_flight", "flight_row", "error_row", "margin", "code_version", "VERDICTS",
-           "IDENTITY"]
+__all__ = ["fly_flight", "flight_row", "error_row", "margin", "code_version", "warm_up",
+           "VERDICTS", "IDENTITY"]
 
 VERDICTS = ("pass", "fail", "crash", "error")
 #: the columns every row has besides its axes and metrics
@@ -173,3 +173,14 @@ def fly_flight(flight: Flight) -> dict[str, Any]:
         return flight_row(flight, report, sc.criteria, time.monotonic() - t0)
     except Exception as exc:  # the flight's own failure: recorded, the campaign goes on
         return error_row(flight, exc, time.monotonic() - t0)
+
+
+def warm_up() -> str:
+    """Import what a flight needs and fly a 0.1 s one (``client.run(warm_up)`` before timing
+    a cluster: a worker's first flight pays the imports); returns the code version."""
+    from testbed.run import run_scenario
+    from testbed.scenario import load_scenario
+    from testbed.score import score
+
+    score(run_scenario(load_scenario("pi4-recovery", [("duration_s", 0.1)]), in_process=True))
+    return code_version()

@@ -83,7 +83,9 @@ def dask_processes(workers: int = 2, *, nanny: bool = False, timeout_s: float = 
 
     procs: list[subprocess.Popen] = []
     try:
-        sched = _start(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"])
+        # no dashboard; the HTTP routes (health, metrics) on a free loopback port
+        sched = _start(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                        "--dashboard-address", "127.0.0.1:0"])
         procs.append(sched)
         logs: dict[str, list[str]] = {"scheduler": []}
         drain = _Drain(sched, logs["scheduler"], _ADDRESS)
@@ -94,7 +96,8 @@ def dask_processes(workers: int = 2, *, nanny: bool = False, timeout_s: float = 
         cluster = DaskProcesses(drain.match, sched, logs=logs)
         for k in range(workers):
             w = _start(["worker", cluster.address, "--nthreads", "1", "--host", "127.0.0.1",
-                        "--no-dashboard", "--name", f"worker-{k}",
+                        "--no-dashboard", "--dashboard-address", "127.0.0.1:0",
+                        "--name", f"worker-{k}",
                         "--nanny" if nanny else "--no-nanny"])
             procs.append(w)
             cluster.workers.append(w)

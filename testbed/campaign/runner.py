@@ -63,8 +63,11 @@ def cluster_client(scheduler: str | None = None, workers: int | None = None,
         finally:
             client.close()
         return
+    # no dashboard; the scheduler's HTTP routes (health, metrics) on a free loopback port
+    # rather than 8787, which another cluster may hold
     cluster = LocalCluster(n_workers=local_workers(workers), threads_per_worker=1,
                            processes=True, host="127.0.0.1", dashboard_address=None,
+                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                            silence_logs=logging.ERROR)
     try:
         client = Client(cluster, timeout=timeout_s)

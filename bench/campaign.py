@@ -1,0 +1,87 @@
+"""Campaign benchmark: flights per minute on one worker, on the local cluster, and through a
+real Dask scheduler.
+
+The same flights every time: a spread of ``--flights`` (default 40) of the envelope campaign
+(campaigns/envelope.toml, testbed/campaign/spec.py ``sample``: every family, law, airframe and
+estimator), flown and recorded as ``mavhil campaign`` does (testbed/campaign/runner.py, rows
+written to a temporary results folder), on:
+
+- an embedded LocalCluster of 1 single-threaded worker process: ``flights_per_min_1_worker``;
+- the embedded LocalCluster ``mavhil campaign`` starts by default, one worker per core
+  (``--workers`` to choose): ``flights_per_min_local_cluster``, and
+  ``scaling_efficiency`` = that / (workers × the 1-worker figure);
+- a ``dask scheduler`` and ``--workers`` ``dask worker`` processes (one thread each) started
+  on 127.0.0.1 and ended by the bench, the path a real cluster takes (``--scheduler``):
+  ``flights_per_min_external_scheduler``.
+
+Each cluster is started and warmed up (every worker imports the stack and flies a 0.1 s
+flight) before the clock starts: the figures are of flying, not of starting processes. Each
+is timed ``--repeat`` times and the best taken (a shared machine only ever slows a run down).
+``--json``: the last line is ``{"flights", "workers", "flights_per_min_1_worker",
+"flights_per_min_local_cluster", "scaling_efficiency", "flights_per_min_external_scheduler"}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
+from testbed.campaign.fly import warm_up
+from testbed.campaign.processes import dask_processes
+from testbed.campaign.runner import cluster_client, local_workers, run_campaign
+from testbed.campaign.spec import expand, load_campaign, sample
+from testbed.campaign.table import ResultStore
+
+ENVELOPE = Path(__file__).resolve().parent.parent / "campaigns" / "envelope.toml"
+
+
+def _flights_per_min(client, flights: list, repeat: int) -> float:
+    client.run(warm_up)
+    best = 0.0
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory(prefix="mavhil-bench-campaign-") as folder:
+            t0 = time.monotonic()
+            summary = run_campaign(flights, ResultStore(folder), client, out=None)
+            wall = time.monotonic() - t0
+        if summary.flown != len(flights) or summary.lost:
+            raise RuntimeError(f"flew {summary.flown} of {len(flights)}, lost "
+                               f"{len(summary.lost)}")
+        best = max(best, len(flights) / wall * 60.0)
+    return best
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--flights", type=int, default=40)
+    p.add_argument("--workers", type=int, default=None, help="default: one per core")
+    p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args()
+    spec = load_campaign(ENVELOPE)
+    flights = sample(expand(spec), spec, args.flights)
+    n = local_workers(args.workers)
+    with cluster_client(workers=1) as client:
+        one = _flights_per_min(client, flights, args.repeat)
+    print(f"1 worker:            {one:7.1f} flights/min")
+    with cluster_client(workers=n) as client:
+        local = _flights_per_min(client, flights, args.repeat)
+    efficiency = local / (n * one)
+    print(f"local cluster ({n}):   {local:7.1f} flights/min, scaling efficiency "
+          f"{efficiency:.2f}")
+    with dask_processes(n) as cluster, cluster_client(cluster.address) as client:
+        external = _flights_per_min(client, flights, args.repeat)
+    print(f"dask scheduler + {n} dask workers: {external:7.1f} flights/min")
+    if args.json:
+        print(json.dumps({"flights": len(flights), "workers": n,
+                          "flights_per_min_1_worker": round(one, 2),
+                          "flights_per_min_local_cluster": round(local, 2),
+                          "scaling_efficiency": round(efficiency, 3),
+                          "flights_per_min_external_scheduler": round(external, 2)}))
+
+
+if __name__ == "__main__":
+    main()

@@ -17,7 +17,9 @@ but for a ``kill -9`` of this process itself, which loses at most one batch. A w
 dies mid-flight (``kill -9``, a lost node) loses only that flight's work: the scheduler
 gives the task to another worker (up to Dask's ``distributed.scheduler.allowed-failures``
 deaths per task, then it is counted ``lost`` and flown again by the next run). Flights
-already in the table are not flown again.
+already in the table are not flown again. The flights are given to the scheduler in the
+order of their hashes (a fixed shuffle), so a run stopped early has flown a spread of the
+whole campaign.
 """
 
 from __future__ import annotations
@@ -126,7 +128,10 @@ def run_campaign(flights: list[Flight], store: ResultStore, client, *, name: str
     clock = time.monotonic
     started = clock()
     recorded = store.done()
-    todo = [f for f in flights if f.scenario_hash not in recorded]
+    # in the order of their hashes, a shuffle the same every time: a run stopped early has
+    # flown a spread of the whole campaign, not its first families only
+    todo = sorted((f for f in flights if f.scenario_hash not in recorded),
+                  key=lambda f: f.scenario_hash)
     summary = RunSummary(total=len(flights), recorded_before=len(flights) - len(todo))
     prog = Progress(name, len(todo), recorded=summary.recorded_before)
     display = _Display(out, out.isatty() if tty is None and out is not None else bool(tty))

@@ -25,13 +25,10 @@ ENVELOPE = Path(__file__).resolve().parents[2] / "campaigns" / "envelope.toml"
 KNOWN_FAILING: dict[str, str] = {
     # LQR's fixed weights on the 0.65 kg quad (11x less inertia): tipped over, motors running
     "8455aaca00405976": "crash: takeoff-hover lqr quad-650 complementary",
-    "7da4f294fa52b26e": "crash: takeoff-hover lqr quad-650 nav",
-    "8ca41966b5cb25e7": "crash: latency lqr quad-650 complementary",
-    "e714d1b603de8bb8": "crash: loss lqr quad-650 nav",
-    # the navigation EKF's height led by GPS (its random walk): 1.3-2.4 m above the target
+    "208a0a4d129e30af": "crash: loss lqr quad-650 complementary",
+    # the navigation EKF's height led by GPS (its random walk): 1.3-2.4 m off the target
     "c987df39e1828dc3": "fail: takeoff-hover pid quad-1250 nav: hover.altitude.max_error_m",
-    "0c4622607898f065": "fail: weak-motor pid quad-1250 nav: hover.altitude.max_error_m",
-    "acd76ae51fcfcaf3": "fail: altitude-step quaternion quad-offboard nav: settling, overshoot",
+    "adae63544701ee63": "fail: gusts pid quad-1250 nav: hold tilt rms, hold altitude",
     # pi/4 from an airborne start: the estimators start level, not knowing the tilt
     "0ba5bc31b2444aac": "fail: pi4-recovery quaternion quad-650 ekf: start.tilt",
     "ab124e3054272e26": "fail: pi4-recovery quaternion quad-1250 nav: start.tilt",
@@ -40,10 +37,9 @@ KNOWN_FAILING: dict[str, str] = {
     "ff94fa87c39f7c25": "fail: pi4-recovery backstepping quad-x-px4 complementary: start.tilt",
     # 100 ms each way: ALT_HOLD swings > 1 m (quad-650), tilt steps slow
     "beab369eb0990c30": "fail: latency 100 ms quaternion quad-650 nav: altitude, tilt settling",
-    "5c68e9ae7c4d6405": "fail: latency nonlinear quad-1250 ekf: tilt rise time",
-    "2469e28a1c6b7deb": "fail: loss nonlinear quad-x-px4 complementary: tilt rise time",
-    # a motor at 0.7 on the slow-rotor quad-650
-    "1784c57e9411dbb6": "fail: weak-motor quaternion quad-650 complementary: hover tilt, altitude",
+    "4a8754c24cbe0f2b": "fail: latency quaternion quad-1250 nav: tilt-right rise time",
+    # a motor at 0.7 on the slow-rotor quad-650 (EKF): tipped over in the take-off
+    "cf0a80c52519d761": "crash: weak-motor pid quad-650 ekf",
 }
 
 

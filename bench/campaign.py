@@ -14,9 +14,10 @@ written to a temporary results folder), on:
   on 127.0.0.1 and ended by the bench, the path a real cluster takes (``--scheduler``):
   ``flights_per_min_external_scheduler``.
 
-Each cluster is started and warmed up (every worker imports the stack and flies a 0.1 s
-flight) before the clock starts: the figures are of flying, not of starting processes. Each
-is timed ``--repeat`` times and the best taken (a shared machine only ever slows a run down).
+The three clusters are started and warmed up (every worker imports the stack and flies a
+0.1 s flight) before the clock starts: the figures are of flying, not of starting processes.
+Each is timed ``--repeat`` times (default 3), the three in turn, and the best of each taken:
+a shared machine only ever slows a run down, and a busy spell then hits each of them.
 ``--json``: the last line is ``{"flights", "workers", "flights_per_min_1_worker",
 "flights_per_min_local_cluster", "scaling_efficiency", "flights_per_min_external_scheduler"}``.
 """
@@ -24,6 +25,7 @@ is timed ``--repeat`` times and the best taken (a shared machine only ever slows
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import tempfile
 import time
@@ -39,41 +41,42 @@ from testbed.campaign.table import ResultStore
 ENVELOPE = Path(__file__).resolve().parent.parent / "campaigns" / "envelope.toml"
 
 
-def _flights_per_min(client, flights: list, repeat: int) -> float:
-    client.run(warm_up)
-    best = 0.0
-    for _ in range(repeat):
-        with tempfile.TemporaryDirectory(prefix="mavhil-bench-campaign-") as folder:
-            t0 = time.monotonic()
-            summary = run_campaign(flights, ResultStore(folder), client, out=None)
-            wall = time.monotonic() - t0
-        if summary.flown != len(flights) or summary.lost:
-            raise RuntimeError(f"flew {summary.flown} of {len(flights)}, lost "
-                               f"{len(summary.lost)}")
-        best = max(best, len(flights) / wall * 60.0)
-    return best
+def _flights_per_min(client, flights: list) -> float:
+    with tempfile.TemporaryDirectory(prefix="mavhil-bench-campaign-") as folder:
+        t0 = time.monotonic()
+        summary = run_campaign(flights, ResultStore(folder), client, out=None)
+        wall = time.monotonic() - t0
+    if summary.flown != len(flights) or summary.lost:
+        raise RuntimeError(f"flew {summary.flown} of {len(flights)}, lost {len(summary.lost)}")
+    return len(flights) / wall * 60.0
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--flights", type=int, default=40)
     p.add_argument("--workers", type=int, default=None, help="default: one per core")
-    p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     spec = load_campaign(ENVELOPE)
     flights = sample(expand(spec), spec, args.flights)
     n = local_workers(args.workers)
-    with cluster_client(workers=1) as client:
-        one = _flights_per_min(client, flights, args.repeat)
-    print(f"1 worker:            {one:7.1f} flights/min")
-    with cluster_client(workers=n) as client:
-        local = _flights_per_min(client, flights, args.repeat)
+    best = {"one": 0.0, "local": 0.0, "external": 0.0}
+    with contextlib.ExitStack() as stack:
+        clients = {"one": stack.enter_context(cluster_client(workers=1)),
+                   "local": stack.enter_context(cluster_client(workers=n))}
+        cluster = stack.enter_context(dask_processes(n))
+        clients["external"] = stack.enter_context(cluster_client(cluster.address))
+        for client in clients.values():
+            client.run(warm_up)
+        for _ in range(args.repeat):  # in turn, so a busy spell of the machine hits all three
+            for name, client in clients.items():
+                best[name] = max(best[name], _flights_per_min(client, flights))
+    one, local, external = best["one"], best["local"], best["external"]
     efficiency = local / (n * one)
+    print(f"1 worker:            {one:7.1f} flights/min")
     print(f"local cluster ({n}):   {local:7.1f} flights/min, scaling efficiency "
           f"{efficiency:.2f}")
-    with dask_processes(n) as cluster, cluster_client(cluster.address) as client:
-        external = _flights_per_min(client, flights, args.repeat)
     print(f"dask scheduler + {n} dask workers: {external:7.1f} flights/min")
     if args.json:
         print(json.dumps({"flights": len(flights), "workers": n,

@@ -20,6 +20,11 @@ Each is timed ``--repeat`` times (default 3), the three in turn, and the best of
 a shared machine only ever slows a run down, and a busy spell then hits each of them.
 ``--json``: the last line is ``{"flights", "workers", "flights_per_min_1_worker",
 "flights_per_min_local_cluster", "scaling_efficiency", "flights_per_min_external_scheduler"}``.
+
+``--whole``: the whole envelope campaign instead, on the default LocalCluster (what
+``mavhil campaign campaigns/envelope.toml`` does, into a temporary folder): its flights, wall
+time, flights per minute, pass rate and crashes (``{"envelope_flights", "workers",
+"envelope_wall_s", "envelope_flights_per_min", "envelope_pass_pct", "envelope_crashes"}``).
 """
 
 from __future__ import annotations
@@ -51,14 +56,38 @@ def _flights_per_min(client, flights: list) -> float:
     return len(flights) / wall * 60.0
 
 
+def whole(spec, n: int, as_json: bool) -> None:
+    """The whole envelope campaign on the default LocalCluster, into a temporary folder."""
+    flights = expand(spec)
+    with cluster_client(workers=n) as client, \
+            tempfile.TemporaryDirectory(prefix="mavhil-bench-envelope-") as folder:
+        client.run(warm_up)
+        t0 = time.monotonic()
+        summary = run_campaign(flights, ResultStore(folder), client, name=spec.name)
+        wall = time.monotonic() - t0
+    passed = summary.counts.get("pass", 0)
+    figures = {"envelope_flights": len(flights), "workers": n, "envelope_wall_s": round(wall, 1),
+               "envelope_flights_per_min": round(len(flights) / wall * 60.0, 2),
+               "envelope_pass_pct": round(100.0 * passed / len(flights), 2),
+               "envelope_crashes": summary.counts.get("crash", 0)}
+    print(f"envelope: {len(flights)} flights in {wall:.0f} s on {n} workers, "
+          f"{figures['envelope_pass_pct']} % passed, {figures['envelope_crashes']} crashed")
+    if as_json:
+        print(json.dumps(figures))
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--flights", type=int, default=40)
     p.add_argument("--workers", type=int, default=None, help="default: one per core")
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--whole", action="store_true",
+                   help="fly the whole envelope campaign instead (minutes to hours)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     spec = load_campaign(ENVELOPE)
+    if args.whole:
+        return whole(spec, local_workers(args.workers), args.json)
     flights = sample(expand(spec), spec, args.flights)
     n = local_workers(args.workers)
     best = {"one": 0.0, "local": 0.0, "external": 0.0}

@@ -7,7 +7,10 @@
   written batch by batch so an interrupted campaign resumes;
 - table.py: the results, Parquet part files, one row per flight;
 - progress.py: the progress line;
-- report.py: pass rates per axis value, the worst flights and their commands, the chart.
+- report.py: pass rates per axis value, the worst flights and their commands, the chart;
+- processes.py: a Dask cluster of real processes on loopback (``dask scheduler`` and
+  ``dask worker``), for the tests and bench/campaign.py.
 
-``mavhil campaign`` is testbed/campaign_cli.py.
+``mavhil campaign`` is testbed/campaign_cli.py; ``mavhil tune`` (testbed/tune.py) flies its
+cost campaigns through the same pieces.
 """

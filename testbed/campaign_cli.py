@@ -11,8 +11,9 @@ file's named slice, ``--sample N`` a spread of N flights, ``--list`` only prints
 commands. Exit status 0 when every flight of the run passed, 1 when one did not (or was lost),
 130 when interrupted, 2 for a bad file or flag.
 
-``mavhil campaign report [RESULTS | SPEC.toml]`` prints the pass rates per axis value, the
-failure kinds and the worst flights each with the command that flies it again alone
+``mavhil campaign report [RESULTS | SPEC.toml]`` (a campaign file: its flights only, of its
+``--out`` folder; ``--slice``, ``--sample`` as when flying) prints the pass rates per axis
+value, the failure kinds and the worst flights each with the command that flies it again alone
 (testbed/campaign/report.py); ``--png FILE`` draws the pass rate over two axes (``--x``,
 ``--y``) and the distributions of the most failed metrics; ``--json`` prints the figures as
 one JSON object.
@@ -138,14 +139,22 @@ def _report(args: argparse.Namespace) -> int:
     if not target:
         raise ConfigError("report", "results", "give a results folder or the campaign file")
     folder = Path(target)
+    wanted = None  # a campaign file: its flights only (a folder may hold others, of old runs)
     if folder.suffix == ".toml" or folder.is_file():
-        from testbed.campaign.spec import load_campaign
+        from testbed.campaign.spec import expand, load_campaign
 
-        folder = results_folder(load_campaign(folder).name, args.out)
+        spec = load_campaign(folder)
+        flights = choose_flights(spec, expand(spec), args.slice, args.sample)
+        wanted = {f.scenario_hash for f in flights}
+        folder = results_folder(spec.name, args.out)
     if not (folder / "flights").is_dir():
         raise ConfigError(str(folder), "results", "no campaign results here (a folder with "
                                                   "flights/part-*.parquet)")
     rows = ResultStore(folder).read().to_pylist()
+    if wanted is not None:
+        rows = [r for r in rows if r["scenario_hash"] in wanted]
+        if len(rows) != len(wanted) and not args.json:
+            print(f"{len(rows)} of the campaign's {len(wanted)} flights are recorded")
     if args.png:
         draw(rows, args.png, args.x, args.y)
     if args.json:
@@ -154,7 +163,7 @@ def _report(args: argparse.Namespace) -> int:
         print(json.dumps(to_jsonable(report_json(rows, args.worst))))
     else:
         planned = _planned(folder)
-        if planned is not None and planned != len(rows):
+        if wanted is None and planned is not None and planned != len(rows):
             print(f"{len(rows)} of the {planned} flights of the last run are recorded")
         print(report_text(rows, args.worst))
         if args.png:

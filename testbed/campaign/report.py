@@ -141,6 +141,10 @@ def report_text(rows: list[dict], worst: int = 10, kinds: int = 15) -> str:
         rates = pass_rates(rows, axis)
         if len(rates) < 2 and axis != "family":
             continue
+        if len(rates) > 4 * MAX_LEVELS:  # a drawn vector: no two alike
+            lines += [f"{axis}: {len(rates)} values, each its own (a drawn vector): see the "
+                      f"table", ""]
+            continue
         lines.append(f"{axis:<28}{'flights':>8}{'pass %':>8}{'crash':>7}{'error':>7}")
         for x in rates:
             lines.append(f"  {_fmt(x['value'])[:26]:<26}{x['flights']:>8}"

@@ -305,6 +305,8 @@ class CompanionNode:
             # passed on as text (the console shows controls as their pictures); a severity
             # past DEBUG (7) is no MAV_SEVERITY, and read as the least severe
             self.ground.text(min(msg.severity, 7), msg.text)
+        elif kind == "RADIO_STATUS" and self.ground is not None:
+            self.ground.radio(msg)
 
     def _check_pack(self, volts: float) -> None:
         """Refused unless the pack could read this: between half its cells' empty voltage and

@@ -7,17 +7,26 @@ runs. A subcommand module provides ``add_arguments(parser)`` and ``run(args) -> 
 A bad input ends in one line on stderr and exit status 2, never a traceback: a flag argparse
 refuses (``mavhil sitl: argument --rate: …``), a setting or file refused (``ConfigError``:
 ``mavhil companion: FILE: FIELD: problem``) or a link that cannot be opened (``LinkError``).
+
+Help: each flag's default is added to its help once (:class:`HelpFormatter`), not where the
+help says its default itself or there is none. Signals: the programs without a terminal UI
+(``SIGNALLED``: the plant, the companion, the scripted flights) take SIGTERM and SIGHUP as a
+Ctrl-C, so a stopped or hung-up program closes its links and logs as on Ctrl-C. A module with
+``EXIT_AT_ONCE`` (``mavhil up``) ends the process as soon as its ``run`` returns.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
 
 from mavhil.errors import ConfigError, LinkError
 
-__all__ = ["main", "SUBCOMMANDS", "UsageError", "program_parser"]
+__all__ = ["main", "SUBCOMMANDS", "HelpFormatter", "SIGNALLED", "UsageError",
+           "program_parser"]
 
 # name → (module, one-line help). Only subcommands that work are listed here.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -26,6 +35,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "companion": ("companion.cli", "the brain: estimation, control, allocation, modes, failsafes"),
     "gcs": ("gcs.cli", "the pilot console (Textual): fly by tilt, telemetry, parameters"),
     "fly": ("testbed.fly_cli", "a scripted, deterministic flight scored against its criteria"),
+    "log": ("testbed.log_cli", "review a flight from its tlogs: summary and plot"),
     "latency": ("testbed.latency_cli", "sweep a radio impairment: where the loop degrades"),
     "campaign": ("testbed.campaign_cli", "fly thousands of scored flights over the envelope, on "
                                          "Dask; report"),
@@ -34,6 +44,27 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "airframes": ("testbed.airframes_cli", "list the bundled airframes and their key figures"),
     "modes": ("testbed.modes_cli", "the flight modes and their numbers for other ground stations"),
 }
+
+
+#: the subcommands that take SIGTERM and SIGHUP as Ctrl-C (module docstring)
+SIGNALLED = ("sitl", "companion", "fly", "latency")
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Adds "(default: …)" to a flag's help unless its help already says "default", or its
+    default is nothing (None, False, an empty list)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        help_ = action.help or ""
+        default = action.default
+        if "default" in help_.lower() or default is None or default is False \
+                or default == [] or default is argparse.SUPPRESS:
+            return help_
+        return super()._get_help_string(action)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 class UsageError(Exception):
@@ -56,9 +87,20 @@ def program_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
     module_name, summary = SUBCOMMANDS[name]
     module = importlib.import_module(module_name)
     sub = _Parser(prog=f"mavhil {name}", description=summary,
-                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                  formatter_class=HelpFormatter)
     module.add_arguments(sub)
     return sub, module
+
+
+def _exit_now(status: int) -> None:
+    """End the process now, its output flushed (a program that has closed what it opened and
+    need not wait for the interpreter's teardown: ``EXIT_AT_ONCE`` in its module)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(status)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -86,8 +128,14 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(exc, file=sys.stderr)
         return 2
+    if name in SIGNALLED:
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, _interrupt)
     try:
-        return int(module.run(args) or 0)
+        status = int(module.run(args) or 0)
+        if getattr(module, "EXIT_AT_ONCE", False):
+            _exit_now(status)
+        return status
     except UsageError as exc:  # a child's command line, checked before it starts (mavhil up)
         print(f"mavhil {name}: {exc}", file=sys.stderr)
         return 2

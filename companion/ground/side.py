@@ -14,6 +14,7 @@ import math
 from companion.flight import CENTRED, PilotCommand
 from companion.ground.commands import Commands
 from companion.ground.parameters import Parameters
+from companion.ground.relay import Relay
 from companion.ground.services import Services
 from companion.ground.streams import Streams
 from mavhil import wire
@@ -46,6 +47,7 @@ class GcsSide:
         self.parameters = Parameters(self)
         self.services = Services(self)
         self.streams = Streams(self)
+        self.relay = Relay(self)
 
     # ------------------------------------------------------------ in
 
@@ -138,6 +140,11 @@ class GcsSide:
 
     def telemetry(self, k: int, out, loop_us: float, battery_v: float | None) -> None:
         self.streams.telemetry(k, out, loop_us, battery_v)
+        self.relay.targets(k, self.node.stack, out.estimate.t)
+
+    def radio(self, msg) -> None:
+        """A RADIO_STATUS from the vehicle, passed on (companion/ground/relay.py)."""
+        self.relay.radio(msg, self.node.vehicle.stats, wire.msec(self.node.now()))
 
     def text(self, severity: int, text: str) -> None:
         """A STATUSTEXT, in 50-byte chunks (MAVLink 2 ``id`` and ``chunk_seq``) if longer."""

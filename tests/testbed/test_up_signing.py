@@ -78,9 +78,13 @@ class Recorded:
         self.console: list = []
         monkeypatch.setattr(up.Children, "start",
                             lambda children, name, argv: self.argv.__setitem__(name, argv))
-        monkeypatch.setattr(up, "run_gcs", lambda connect, key, watch=None:
-                            self.console.append((connect, key)))
+        monkeypatch.setattr(up, "run_gcs", self._console)
+        monkeypatch.setattr(up, "wait_for_flight", lambda children, link: None)
         self.logs = str(tmp_path / "logs")
+
+    def _console(self, link, key, watch=None, **kw) -> None:
+        link.close()  # the console's worker would own and close it
+        self.console.append((link, key))
 
     def run(self, *argv: str) -> int:
         return up.run(_args(*ports(), "--log-dir", self.logs, *argv))

@@ -3,6 +3,7 @@ folder, and one embedded Dask LocalCluster for the module that asks for it."""
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import pytest
@@ -65,6 +66,24 @@ def write_campaign(folder: Path, *, duration: float = 0.8, seeds: int = 2,
     path = folder / "small.toml"
     path.write_text(CAMPAIGN.format(seeds=seeds, latency=latency) + extra)
     return path
+
+
+@pytest.fixture(autouse=True, scope="module")
+def no_thread_left_behind():
+    """After each module: a LocalCluster's scheduler runs in this process, and Dask's offload
+    executor keeps its thread for the life of the process. The lockstep flights over UDP fork
+    their companion child only from a process with one thread (testbed/pipeline.py), so the
+    tests after these would spawn it instead: end that thread, leaving a fresh executor
+    (threads start on first use) in its place."""
+    yield
+    from concurrent.futures import ThreadPoolExecutor
+
+    import distributed.utils as dask_utils
+
+    if any(t.name.startswith("Dask-Offload") for t in threading.enumerate()):
+        dask_utils._offload_executor.shutdown(wait=True)
+        dask_utils._offload_executor = ThreadPoolExecutor(max_workers=1,
+                                                          thread_name_prefix="Dask-Offload")
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,9 @@ Fast path: while the rotors are fixed (not tilting), the motors open-loop, the a
 steady, no disturbance pulse pending and the vehicle airborne, steps 1–5 run inside one
 generated function per plant (sitl/dynamics.py ``make_flight``: the same equations, with the
 steps of a whole radio frame in one call and the sensor sums handed over once per call through
-``suite.accumulate_steps`` when the suite has it). Everything else takes the general path.
+``suite.accumulate_steps`` when the suite has it), compiled by numba for a lockstep plant
+(``compiled``; sitl/jit.py: the same numbers, bit for bit). Everything else takes the general path;
+tests/sitl/test_flight_paths.py flies the two side by side.
 
 ``frame(frame_dt)`` runs the steps of one radio frame and returns the sensors' ``SensorFrame``.
 Units SI, frames NED / FRD (../shared/DESIGN.md).
@@ -37,7 +39,7 @@ from mavhil.measurements import AttitudeSample, BatterySample, ImuSample, Sensor
 from sitl.battery import Battery
 from sitl.dynamics import Dynamics, make_flight
 from sitl.environment import ConstantWind, Disturbance, Disturbances, NoWind, Wind
-from sitl.ground import GroundContact, level
+from sitl.ground import GroundContact, impact, level
 from sitl.motors import Motors
 from sitl.state import ActuatorCommand, Truth
 
@@ -99,14 +101,19 @@ class Plant:
     iterable of ``Disturbance``; ``sensors`` a suite with ``accumulate``/``sample`` (None:
     ``frame()`` reports ideal values from truth); ``motor_gains`` per-motor a_i;
     ``rotor_gyro`` the rotor gyroscopic term; ``initial`` an ``InitialState``; ``rng`` kept for
-    parts that draw noise (the plant's own physics draws none).
+    parts that draw noise (the plant's own physics draws none); ``compiled``: the fused loop
+    compiled by numba (sitl/jit.py: the same numbers; numba's import and the cached machine
+    code take a fraction of a second, a first compile seconds), for a plant that runs faster
+    than real time (lockstep); in real time the Python loop keeps up at a fraction of a core
+    and the plant starts at once.
     """
 
     def __init__(self, airframe: Airframe, *, physics_rate: float = 1000.0,
                  rng: np.random.Generator | None = None, wind: Wind | None = None,
                  disturbances: Disturbances | Iterable[Disturbance] | None = None,
                  sensors: Sensors | None = None, motor_gains: Sequence[float] | None = None,
-                 rotor_gyro: bool = True, initial: InitialState | None = None):
+                 rotor_gyro: bool = True, initial: InitialState | None = None,
+                 compiled: bool = False):
         if not (math.isfinite(physics_rate) and physics_rate > 0.0):
             raise ValueError(f"physics_rate must be > 0 Hz, got {physics_rate!r}")
         self.airframe = airframe
@@ -142,7 +149,7 @@ class Plant:
         if not airframe.tilting and self._static_wind is not None:
             self._flight = make_flight(airframe, self.dt, rotor_gyro=rotor_gyro,
                                        wind_w=self._static_wind, sums=sensors is not None,
-                                       segment=self.battery.segment)
+                                       segment=self.battery.segment, compiled=compiled)
         self._disturbed_until = (self.disturbances.end if self._has_disturbances
                                  else -math.inf)
         self._steps = 0
@@ -253,8 +260,8 @@ class Plant:
         self._omega = list(omega)
         self._l_next = None
         if touched:
+            a_w = impact(y, self.dt)
             y = self.ground.touchdown(t, y)
-            a_w = (0.0, 0.0, 0.0)
         self._y = y
         self._a_w = a_w
         sensors = self.sensors
@@ -313,9 +320,11 @@ class Plant:
             y, self._a_w = self._body_step(y, l1, l2, l3, l4,
                                            wind or self.wind.velocity_w(t), h)
             if y[2] > 0.0:
+                self._a_w = impact(y, h)
                 y = ground.touchdown(t_next, y)
-                self._a_w = (0.0, 0.0, 0.0)
             self._y = y
+        else:
+            self._a_w = (0.0, 0.0, 0.0)  # at rest (after a touchdown's impact step too)
         self._omega = omega
         # l4 is at the step's end speeds unless the speed loop's RK4 stages differ from them
         cubes = l4[8] if s4 is omega else sum([w * w * w for w in omega])

@@ -44,8 +44,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a fixed impairment under the sweep, e.g. --with loss=0.2 for a "
                         "burst-ms sweep (repeatable)")
     p.add_argument("--unstable-rms", type=flag_type(gt=0.0, hi=90.0, unit="deg"), default=5.0,
-                   metavar="DEG", help="last-segment tilt RMS error above which a flight is "
-                                       "unstable, deg, in (0, 90]")
+                   metavar="DEG", help="tilt RMS error over the hold window (the last segment's "
+                                       "second half) above which a flight is unstable, deg, "
+                                       "in (0, 90]")
+    p.add_argument("--unstable-alt", type=flag_type(gt=0.0, hi=100.0, unit="m"), default=0.2,
+                   metavar="M", help="altitude oscillation (RMS about its trend over the last "
+                                     "3 s) above which a flight is unstable, m, in (0, 100]")
     p.add_argument("--json", action="store_true", help="print the sweep as one JSON object")
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="draw the metrics against the swept value (matplotlib)")
@@ -80,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.flush()
 
     result = run_sweep(sc, sweep, compensation=comp, direction=args.direction, fixed=fixed,
-                       thresholds=Thresholds(unstable_rms_deg=args.unstable_rms),
+                       thresholds=Thresholds(unstable_rms_deg=args.unstable_rms,
+                                             unstable_alt_m=args.unstable_alt),
                        in_process=args.in_process, on_point=on_point)
     if show:
         sys.stderr.write("\n")

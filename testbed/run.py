@@ -40,7 +40,7 @@ import socket
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -150,9 +150,12 @@ def plant_spec(sc: Scenario) -> PlantSpec:
         report_latency=v.report_latency, on_command_loss=v.on_command_loss)
 
 
-def build_plant(scenario: Scenario, codec: Codec) -> PlantRig:
-    """The scenario's plant rig, errors naming the scenario file."""
-    return sitl_assembly.build_plant(plant_spec(scenario), codec, scenario.source_file)
+def build_plant(scenario: Scenario, codec: Codec, compiled: bool = True) -> PlantRig:
+    """The scenario's plant rig, errors naming the scenario file; its flight loop compiled
+    (sitl/jit.py, the same numbers: a scripted flight runs faster than real time, and its
+    plant is built before the flight's clock starts)."""
+    spec = replace(plant_spec(scenario), compiled=compiled)
+    return sitl_assembly.build_plant(spec, codec, scenario.source_file)
 
 
 # ---------------------------------------------------------------- in-process links

@@ -27,8 +27,10 @@ Ports, all on 127.0.0.1: the vehicle link on ``--vehicle-port`` (14540), the con
 ``--gcs-extra-port`` (14550): the companion sends its telemetry there too, where
 QGroundControl listens by default and MAVProxy with ``--master=udpin:127.0.0.1:14550``; their
 commands are obeyed as the console's. Other ports let several stacks run side by side.
-``--controller`` / ``--estimator`` name what the companion flies (companion/registry.py:
-bundled, an installed entry point, or ``module:factory``); both are checked for the airframe,
+``--params FILE`` is the companion's parameter file (``mavhil tune`` writes one), checked
+before any child starts. ``--controller`` / ``--estimator`` name what the companion flies
+(companion/registry.py: bundled, an installed entry point, or ``module:factory``); both are
+checked for the airframe,
 each child's whole command line (``--sitl-arg`` included) by that program's own reader, the
 signing key read (or created), and the ports this binds for being free, before any child
 starts: a bad name, value or file or a busy port is one line and exit 2.
@@ -75,6 +77,8 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from companion.assembly import CompanionSpec, build_node
+from companion.param_file import ParamFile
 from gcs.app import ConsoleError, run_gcs
 from gcs.link_worker import load_signing
 from gcs.params import meta_from_dict, read_params
@@ -94,7 +98,7 @@ from testbed.scenario import check_companion_name
 __all__ = ["add_arguments", "run", "Children", "companion_choice", "check_ports",
            "gcs_links", "busy_ports", "joining", "session_dir", "check_params_file",
            "wait_for_flight", "STARTUP_S", "signing_key", "child_commands", "signed",
-           "preflight"]
+           "preflight", "params_flags"]
 
 #: testbed/cli.py ends the process at once after ``run`` returns (module docstring)
 EXIT_AT_ONCE = True
@@ -138,7 +142,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                       help="sign nothing: every program on the machine may command the vehicle")
     p.add_argument("--params", default=None, metavar="FILE",
                    help="the companion's parameters: loaded at start, every PARAM_SET saved "
-                        "to it (TOML NAME = value; created at the first change)")
+                        "to it (TOML NAME = value; created at the first change), e.g. the gains "
+                        "mavhil tune wrote")
     p.add_argument("--log-dir", default=None, metavar="DIR",
                    help="the session's folder: logs, tlogs, parameter metadata (default: a "
                         "new one under $XDG_STATE_HOME/mavhil/sessions, named by the time)")
@@ -231,6 +236,22 @@ def companion_choice(args: argparse.Namespace) -> list[str]:
             check_companion_name(key, name, airframe, f"--{key}", key)
             flags += [f"--{key}", name]
     return flags
+
+
+def params_flags(args: argparse.Namespace) -> list[str]:
+    """The companion child's ``--params FILE`` (none without ``--params``); a file that
+    exists is loaded into the companion ``up`` will start first, so an unknown name or a
+    value out of range is a ConfigError naming the file and the parameter before any child
+    starts (a missing file is the companion's to create on the first PARAM_SET)."""
+    path = getattr(args, "params", None)
+    if not path:
+        return []
+    if Path(path).exists():
+        spec = CompanionSpec(airframe=args.airframe, controller=args.controller,
+                             estimator=args.estimator, output=args.output)
+        table = build_node(spec, None, None).params
+        ParamFile(path).read(Path(path), table)  # ConfigError at its first problem
+    return ["--params", str(Path(path).resolve())]
 
 
 def _last_lines(path: Path, n: int) -> list[str]:
@@ -412,13 +433,12 @@ def child_commands(args: argparse.Namespace, key: Path | None,
     ``--params``, and with ``log_dir`` each its tlogs there."""
     vehicle = f"{HOST}:{args.vehicle_port}"
     signing = ["--signing-key", str(key)] if key is not None else []
-    params = ["--params", args.params] if args.params else []
     tlogs = {"companion": ["--tlog", str(log_dir / "companion")] if log_dir else [],
              "sitl": ["--tlog", str(log_dir / "sitl.tlog")] if log_dir else []}
     return {
         "companion": ["companion", "--vehicle", f"udpin:{vehicle}", *gcs_links(args),
                       "--airframe", args.airframe, *companion_choice(args), "--output",
-                      args.output, *signing, *params, *tlogs["companion"]],
+                      args.output, *signing, *params_flags(args), *tlogs["companion"]],
         "sitl": ["sitl", "--link", f"udpout:{vehicle}", "--airframe", args.airframe,
                  "--latency-ms", str(args.latency_ms), "--loss", str(args.loss),
                  "--baud", str(args.baud), "--seed", str(args.seed), *signing,
@@ -458,6 +478,7 @@ def make_log_dir(path: str) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     companion_choice(args)  # a bad name before anything else
+    params_flags(args)  # and a bad parameter file
     check_ports(args)
     check_params_file(args)
     key = signing_key(args)  # read, or created, once: before the children share it

@@ -13,12 +13,20 @@ b_z]`` (q = q_wb, body FRD → world NED; b the gyro bias in body axes, rad/s):
   matching (``velmatch``) enters as the same direction measurement.
 - magnetometer, heading only: ``z = ψ_m`` from the field de-rotated by the estimated roll and
   pitch, ``h(q) = yaw(q) = atan2(2(wz + xy), 1 − 2(y² + z²))`` — a magnetic disturbance moves
-  the heading, not the tilt.
+  the heading, not the tilt. So its row is not the gradient of yaw(q), which away from level
+  has components along the tilt (at 45° a heading innovation turned the tilt by degrees), but
+  :func:`H_heading`: the yaw's rate along a turn about world z and zero along the tilt.
 Each update is gated: Mahalanobis ``d² = yᵀ S⁻¹ y`` above the χ² quantile (``gate_p``) leaves the
 state untouched and counts a rejection; after ``reopen_s`` of continuous accelerometer
-rejection with ``‖f‖ ≈ g`` (not a tilted, accelerating multirotor, whose ‖f‖ = g / cos θ), the
-attitude is re-initialised from TRIAD (so a 90° error converges); after twice that of
-magnetometer rejection the heading alone is re-initialised.
+rejection with ``‖f‖ ≈ g`` (not a tilted, accelerating multirotor, whose ‖f‖ = g / cos θ) and no
+GPS velocity matching to go by, the attitude is re-initialised from TRIAD (so a 90° error
+converges); after twice that of magnetometer rejection the heading alone is re-initialised.
+A velocity match more than ``realign_deg`` off means the filter has lost its attitude (started
+in flight at identity with the vehicle at π/4: the accelerometer reads thrust and agrees with any
+estimate): it is re-aligned on the match and the field (``VelocityMatcher.realigned``, TRIAD),
+its covariance and gyro bias started afresh; the next match checks it and re-aligns again past
+``confirm_deg`` (complementary.py does the same). While GPS aids, the accelerometer's
+disagreement (a manoeuvre, or the re-alignment itself) does not keep velocity matching out.
 
 filterpy: the filter's state lives in a filterpy ``ExtendedKalmanFilter`` (``x``, ``P``, and
 after an update ``S``, ``SI``, ``K``, ``y``), and the update is filterpy's EKF update, equation
@@ -34,7 +42,7 @@ written out (``P ← F P Fᵀ + Q`` with F from :func:`_transition`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -46,12 +54,11 @@ from companion.estimate import Estimate, EstimatorHealth
 from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite, wrap_pi
 from companion.estimators.quest import accel_mag_quat
 from companion.estimators.velmatch import VelocityMatcher
-from mavhil.geometry import (IDENTITY, quat_canonical, quat_exp, quat_mul, quat_normalize,
-                             quat_rotate_inv, quat_to_euler)
+from mavhil.geometry import IDENTITY, quat_exp, quat_mul, quat_rotate_inv, quat_to_euler
 from mavhil.measurements import SensorFrame
 
 __all__ = ["AttitudeEkfConfig", "AttitudeEkf", "for_airframe", "f_att", "F_att", "quat_exp_jacobian",
-           "h_dir", "H_dir", "h_yaw", "H_yaw", "gated_fuse"]
+           "h_dir", "H_dir", "h_yaw", "H_yaw", "H_heading", "gated_fuse"]
 
 
 # ------------------------------------------------------------------ pure model functions
@@ -181,6 +188,15 @@ def H_yaw(x: np.ndarray) -> np.ndarray:
                       (c * 2 * w + a * 4 * qz) / d, 0.0, 0.0, 0.0]])
 
 
+def H_heading(x: np.ndarray) -> np.ndarray:
+    """The heading row (1 × 7) that moves the heading only. A turn about world z moves q along
+    ``d = ½ [0, e_z] ⊗ q = ½ (−q_z, −q_y, q_x, w)``, and the ZYX yaw one for one; ``4 dᵀ``
+    (``dᵀ d = ¼``) is 1 on d and 0 on the tilt directions ``½ [0, e_x|e_y] ⊗ q``, orthogonal
+    to it. At level it acts on every rotation as :func:`H_yaw` does."""
+    w, qx, qy, qz = x[0], x[1], x[2], x[3]
+    return np.array([[-2.0 * qz, -2.0 * qy, 2.0 * qx, 2.0 * w, 0.0, 0.0, 0.0]])
+
+
 def mag_yaw(m_b, roll: float, pitch: float, mag_w) -> float:
     """The heading the magnetometer gives at this roll and pitch: the field levelled,
     ``m_h = Ry(pitch) Rx(roll) m_b``, then ``ψ = β_ref − β_h`` with β the horizontal bearings
@@ -211,7 +227,7 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, in
         H, R = b[1], b[3]
         y = (b[0] - b[2]).tolist()
     else:
-        H = np.vstack([b[1] for b in blocks])
+        H = np.concatenate([b[1] for b in blocks])  # the blocks' rows (each 2-D)
         n = H.shape[0]
         R = np.zeros((n, n))
         y = []
@@ -301,6 +317,11 @@ def _mahalanobis(y: list, S: list) -> float:
 
 
 # ------------------------------------------------------------------ the filter
+#: 1σ of each quaternion component after a re-alignment on a velocity match (≈ 2.3°: one
+#: match's error in a hard manoeuvre, GPS 0.05 m/s, 5 Hz)
+_REALIGNED_ATT = 0.02
+
+
 @dataclass(frozen=True)
 class AttitudeEkfConfig:
     gyro_noise: float = 0.005  # rad/s, 1σ per sample
@@ -313,8 +334,12 @@ class AttitudeEkfConfig:
     accel_gps_inflation: float = 3.0  # accel σ factor while GPS velocity matching aids
     gate_p: float = 0.9999  # χ² gate probability
     reopen_s: float = 1.0  # s
+    realign_deg: float = 10.0  # deg; a velocity match this far off re-aligns the attitude
+    confirm_deg: float = 5.0  # deg; the match after a re-alignment re-aligns again past this
     p0_att: float = 0.05  # initial 1σ of each quaternion component
-    p0_bias: float = 0.05  # rad/s
+    # rad/s: a calibrated MEMS gyro's turn-on bias is ≈ 0.1°/s (sitl GyroConfig); at 0.05 an
+    # in-flight start learned degrees per second from an accelerometer that reads thrust
+    p0_bias: float = 0.005
     mag_w: tuple[float, float, float] = DEFAULT_MAG_NED  # tesla, NED
     accel_model: str = "multirotor"  # "multirotor" | "naive"
     q0: tuple[float, float, float, float] = IDENTITY
@@ -343,6 +368,8 @@ class AttitudeEkf:
         ekf.P = np.diag([c.p0_att ** 2] * 4 + [c.p0_bias ** 2] * 3)
         self._ekf = ekf
         self._xl = [float(v) for v in ekf.x[:, 0]]  # the state as plain floats (hot path)
+        self._transition_key = None  # (x, gyro, dt) of the newest _transition, and its result
+        self._transition_out = None
         self._p_projected = False  # P has no variance along q (see predict)
         self._R_mag = np.array([[c.mag_heading_noise ** 2]])
         self._omega = (0.0, 0.0, 0.0)
@@ -352,6 +379,8 @@ class AttitudeEkf:
         self._acc_bad_s = 0.0
         self._mag_bad_s = 0.0
         self._gps_until = -1.0
+        self._confirming = False  # the next velocity match checks a re-alignment
+        self._realigned = 0
         self._good_s = 0.0
         self._last_mag = None
         self._f_lp = None
@@ -366,7 +395,7 @@ class AttitudeEkf:
             return False
         ekf = self._ekf
         x = self._xl
-        qn, Fl = _transition(x, gyro, dt)
+        qn, Fl = self._transition_once(x, gyro, dt)
         F = np.array(Fl).reshape(7, 7)
         # process noise: gyro white noise through ∂q'/∂b (same map as −ω), bias random walk:
         # Q = [σ_g² G Gᵀ, 0; 0, σ_b² dt I]
@@ -469,7 +498,8 @@ class AttitudeEkf:
         else:
             self._good_s = 0.0
             self._acc_bad_s += dt
-            if self._acc_bad_s > c.reopen_s and abs(fn - g) < 0.05 * g:
+            if self._acc_bad_s > c.reopen_s and abs(fn - g) < 0.05 * g and \
+                    self._t > self._gps_until:
                 self._reinit(self._f_lp or f_b, self._last_mag)
                 self._acc_bad_s = 0.0
 
@@ -486,7 +516,7 @@ class AttitudeEkf:
         psi = mag_yaw(m_b, roll, pitch, self.config.mag_w)
         x = self._xl
         self._mag_psi = (roll, pitch, psi)
-        return (np.array([psi]), H_yaw(x), h_yaw(x), self._R_mag, self._gate1, True)
+        return (np.array([psi]), H_heading(x), h_yaw(x), self._R_mag, self._gate1, True)
 
     def _mag_result(self, ok: bool, dt: float) -> None:
         if ok:
@@ -547,6 +577,25 @@ class AttitudeEkf:
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
         self._gps_until = -1.0
 
+    def _realign(self, q) -> None:
+        """Take the attitude ``q`` a velocity match gives; GPS stays the tilt's reference
+        through the fresh window."""
+        c = self.config
+        x = self._ekf.x[:, 0].copy()
+        x[:4] = q
+        x[4:] = 0.0  # a bias learned while the attitude was this far off is meaningless
+        self._reset_att_cov(_REALIGNED_ATT)
+        self._ekf.P[4:, 4:] = np.eye(3) * c.p0_bias ** 2
+        self._set_x(x)
+        self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
+        self._gps_until = self._t + 1.5 * c.gps_baseline
+        self._acc_bad_s = self._mag_bad_s = 0.0
+        self._realigned += 1
+
+    @property
+    def realignments(self) -> int:
+        return self._realigned
+
     def _reset_att_cov(self, sigma: float) -> None:
         P = self._ekf.P.copy()
         P[:4, :] = 0.0
@@ -565,10 +614,25 @@ class AttitudeEkf:
                 max(abs(gyro[0]), abs(gyro[1]), abs(gyro[2])) > self.config.gyro_max:
             return self.estimate()
         x = self._xl
-        omega = (gyro[0] - x[4], gyro[1] - x[5], gyro[2] - x[6])
-        q = quat_canonical(quat_normalize(quat_mul(
-            (x[0], x[1], x[2], x[3]), quat_exp((omega[0] * dt, omega[1] * dt, omega[2] * dt)))))
-        return replace(self.estimate(), t=frame.t, q_wb=q, omega_b=omega)
+        qn = self._transition_once(x, gyro, dt)[0]
+        n = math.sqrt(qn[0] * qn[0] + qn[1] * qn[1] + qn[2] * qn[2] + qn[3] * qn[3])
+        q = (qn[0] / n, qn[1] / n, qn[2] / n, qn[3] / n)  # normalised as predict stores it
+        if q[0] < 0.0:
+            q = (-q[0], -q[1], -q[2], -q[3])
+        return Estimate(t=frame.t, q_wb=q, omega_b=(gyro[0] - x[4], gyro[1] - x[5],
+                                                    gyro[2] - x[6]),
+                        gyro_bias_b=(x[4], x[5], x[6]), health=self._health())
+
+    def _transition_once(self, x: list, gyro, dt: float) -> tuple[tuple, list]:
+        """``_transition(x, gyro, dt)``, once per frame: the prior and the update's predict of
+        the same state (the same list: every change of the state stores a new one), gyro and dt
+        share it."""
+        key = self._transition_key
+        if key is not None and key[0] is x and key[1] == gyro and key[2] == dt:
+            return self._transition_out
+        out = _transition(x, gyro, dt)
+        self._transition_key, self._transition_out = (x, gyro, dt), out
+        return out
 
     def update(self, frame: SensorFrame, dt: float) -> Estimate:
         imu = frame.imu
@@ -586,7 +650,9 @@ class AttitudeEkf:
                           lp[2] + a * (f[2] - lp[2]))
         if self.predict(imu.gyro_b, dt):
             self._t = frame.t
-            ab, fn = self._accel_block(imu.accel_b)
+            # until a match confirms a re-alignment, the accelerometer (reading thrust, it
+            # agrees with the attitude that was lost) stays out
+            ab, fn = (None, 0.0) if self._confirming else self._accel_block(imu.accel_b)
             # the heading needs the tilt: no magnetometer while the accelerometer disagrees
             mb = self._mag_block(imu.mag_b) if imu.mag_b is not None and \
                 self._acc_bad_s < 0.2 else None
@@ -600,13 +666,24 @@ class AttitudeEkf:
             if finite(imu.accel_b):
                 self._vm.record(imu.t, self.q_wb, imu.accel_b, dt)
             if frame.gps is not None and self.config.accel_model == "multirotor":
-                d = self._vm.gps(frame.gps)
-                # velocity matching only aids a filter whose accelerometer and magnetometer
-                # agree with it: its window integrates the attitude, errors included
-                if d is not None and self._acc_bad_s == 0.0 and self._mag_bad_s == 0.0:
-                    self._gps_until = frame.t + 0.5
-                    self.update_tilt(d, self._vm.noise(self.config.gps_vel_noise) * 2.0)
+                self._velocity_match(frame.gps, imu.mag_b)
         return self.estimate()
+
+    def _velocity_match(self, gps, m_b) -> None:
+        c = self.config
+        d = self._vm.gps(gps)
+        if d is None:
+            return
+        limit = c.confirm_deg if self._confirming else c.realign_deg
+        self._confirming = self._vm.mismatch_deg() > limit
+        if self._confirming:
+            self._realign(self._vm.realigned(self.q_wb, m_b, c.mag_w))
+            return
+        # velocity matching only aids a filter whose magnetometer agrees with it, and whose
+        # accelerometer does unless GPS already aids: its window integrates the attitude
+        if (self._acc_bad_s == 0.0 or self._t <= self._gps_until) and self._mag_bad_s == 0.0:
+            self._gps_until = self._t + 0.5
+            self.update_tilt(d, self._vm.noise(c.gps_vel_noise) * 2.0)
 
     @property
     def q_wb(self):
@@ -617,9 +694,11 @@ class AttitudeEkf:
         x = self._xl
         return Estimate(
             t=self._t, q_wb=(x[0], x[1], x[2], x[3]), omega_b=self._omega,
-            gyro_bias_b=(x[4], x[5], x[6]),
-            health=EstimatorHealth(converged=self._good_s > 1.0, rejected=self._rejected,
-                                   innovation_ratio=self._ratio))
+            gyro_bias_b=(x[4], x[5], x[6]), health=self._health())
+
+    def _health(self) -> EstimatorHealth:
+        return EstimatorHealth(converged=self._good_s > 1.0, rejected=self._rejected,
+                               innovation_ratio=self._ratio)
 
 
 def for_airframe(airframe, mag_w=None) -> AttitudeEkf:

@@ -246,9 +246,13 @@ def test_quat_error_takes_q_to_target(qt, q):
     assert same_rotation(g.quat_mul(q, e), qt)
     # shortest path: the error angle is the angle between the two attitudes
     assert 2.0 * math.acos(min(1.0, e[0])) == pytest.approx(g.quat_angle(qt, q), abs=1e-6)
-    # in body axes: scipy's relative rotation q⁻¹ qt
+    # in body axes: scipy's relative rotation q⁻¹ qt; at a half turn (e₀ = 0) +π and −π about
+    # the axis are the same rotation, and each library may give either
     rel = scipy_rot(q).inv() * scipy_rot(qt)
-    np.testing.assert_allclose(g.quat_log(e), rel.as_rotvec(), atol=1e-6)
+    if e[0] > 1e-9:
+        np.testing.assert_allclose(g.quat_log(e), rel.as_rotvec(), atol=1e-6)
+    else:
+        assert np.linalg.norm(g.quat_log(e)) == pytest.approx(math.pi)
 
 
 @given(unit_quats())

@@ -93,6 +93,7 @@ from sitl.cli import IMPAIRMENTS
 from testbed.cli import program_parser
 from testbed.fly_cli import add_companion_arguments
 from testbed.param_meta import param_meta
+from testbed.processes import end_processes
 from testbed.scenario import check_companion_name
 
 __all__ = ["add_arguments", "run", "Children", "companion_choice", "check_ports",
@@ -211,17 +212,7 @@ class Children:
                     pass
 
     def stop(self) -> None:
-        for sig, wait in ((signal.SIGINT, 3.0), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-            alive = [p for p in self.procs.values() if p.poll() is None]
-            if not alive:
-                return
-            for p in alive:
-                p.send_signal(sig)
-            for p in alive:
-                try:
-                    p.wait(wait)
-                except subprocess.TimeoutExpired:
-                    pass
+        end_processes(self.procs.values())
 
 
 def companion_choice(args: argparse.Namespace) -> list[str]:

@@ -20,6 +20,8 @@ import threading
 from dataclasses import dataclass, field
 from typing import Iterator
 
+from testbed.processes import end_processes
+
 __all__ = ["DaskProcesses", "dask_processes", "executing"]
 
 _ADDRESS = re.compile(r"Scheduler at:\s+(tcp://\S+)")
@@ -61,15 +63,7 @@ def _start(args: list[str]) -> subprocess.Popen:
 
 
 def _end(procs: list[subprocess.Popen]) -> None:
-    for sig, wait in ((signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
-        alive = [p for p in procs if p.poll() is None]
-        for p in alive:
-            p.send_signal(sig)
-        for p in alive:
-            try:
-                p.wait(wait)
-            except subprocess.TimeoutExpired:
-                pass
+    end_processes(procs, ((signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)))
     for p in procs:
         if p.poll() is not None and p.stdout is not None:
             p.stdout.close()

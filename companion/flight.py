@@ -69,6 +69,14 @@ CENTRED = PilotCommand(z=0.5, live=False)
 TAKEOFF_RANGE = {"lo": 0.3, "hi": 100.0}
 #: m/s, the landing descent's: slow enough not to bounce, never 0 (it would never land)
 LAND_RATE_RANGE = {"lo": 0.1, "hi": 3.0}
+#: m, s: the ground spin-up ends early once the estimate climbed SPIN_UP_LIFT above where it
+#: began, or climbs faster than SPIN_UP_CLIMB (the vehicle is lighter than its model and lifts
+#: at spin-up thrust). Wider than ``landed``'s 0.15 m: on the ground the barometer-led altitude
+#: wanders ±0.2 m, and a spin-up cut short by it took off on an unlearned weak motor and flipped
+SPIN_UP_LIFT, SPIN_UP_CLIMB = 0.3, 0.5
+#: m, |altitude| at arming under which a vehicle with stopped rotors is on the ground (the
+#: estimate is relative to the start; ``landed``'s 0.15 m is inside the barometer's wander)
+ARM_GROUND_BAND = 0.5
 
 
 @dataclass(frozen=True)
@@ -123,8 +131,14 @@ class MotorLead:
 
         c_i = Ω̂_i + (β/α) (Ω_d,i − Ω̂_i),    β = 1 − e^{−dt/τ_c}
 
-    (clipped to what the motor can give, ``[a_i f_mot(0, V), a_i f_mot(1, V)]``) moves the
+    (within what the motor can give, ``[a_i f_mot(0, V), a_i f_mot(1, V)]``) moves the
     rotor toward Ω_d,i as a lag τ_c would: a lead ``(τ s + 1)/(τ_c s + 1)`` in discrete form.
+    One lead g for all rotors, the largest in ``[1, β/α]`` that keeps every c_i within its
+    limits (``c_i = Ω̂_i + g (Ω_d,i − Ω̂_i)``): when one rotor's lead would clip (a weak motor
+    near full command) the others lead no faster than it, so the rotors' speeds move toward
+    Ω_d together and the torque they make follows the wrench asked for; clipped per rotor, the
+    healthy rotors spun up twice as fast as a weak one at its limit and the difference rolled
+    quad-650 (τ = 0.178 s) to 58° at lift-off.
     It is open loop (the ESC reports correct the motor gains, not Ω̂: MotorGainEstimator).
     With τ ≤ τ_c it passes Ω_d through (β/α ≤ 1 is not applied).
     Units: rad/s, s.
@@ -157,15 +171,27 @@ class MotorLead:
             self.omega = [float(w) for w in omega_d]
         v = self._v_nom if v_batt is None else v_batt
         lo, hi = m.speed(0.0, v, self._v_nom), m.speed(1.0, v, self._v_nom)
-        alpha, r, out = self._alpha, self._ratio, []
+        g = self._common_lead(omega_d, gains, lo, hi)
+        alpha, out = self._alpha, []
         for i, w_d in enumerate(omega_d):
             a = gains[i]
             w = self.omega[i]
-            c = w + r * (w_d - w)
+            c = w + g * (w_d - w)
             c = a * lo if c < a * lo else a * hi if c > a * hi else c
             self.omega[i] = w + alpha * (c - w)
             out.append(c)
         return out
+
+    def _common_lead(self, omega_d, gains, lo: float, hi: float) -> float:
+        """The largest lead g in [1, β/α] with every ``Ω̂_i + g (Ω_d,i − Ω̂_i)`` in its
+        rotor's ``[a_i lo, a_i hi]`` (1 when even that is not: those rotors are clipped)."""
+        g = self._ratio
+        for w_d, w, a in zip(omega_d, self.omega, gains):
+            step = w_d - w
+            room = a * hi - w if step > 0.0 else w - a * lo if step < 0.0 else math.inf
+            if room < g * abs(step):
+                g = room / abs(step)
+        return g if g > 1.0 else 1.0
 
 
 @dataclass
@@ -212,6 +238,7 @@ class FlightStack:
     def _start(self) -> None:
         """The state one vehicle's flight builds up (a new vehicle starts it again: reset)."""
         self._spin_up_t: float | None = None  # s, when the ground spin-up began (None: off)
+        self._spin_up_alt = 0.0  # m, the estimate's altitude when it began
         self._spin_up_probe = False  # no ESC report known at arming: the first one decides
         self._rpm_seen: tuple | None = None  # rad/s, the last ESC report (any mode)
         # s, the loop latency (sample → command applied) the node sets from
@@ -320,7 +347,7 @@ class FlightStack:
                 self._spin_up_t = None
         if self._spin_up_t is not None:
             if (self.gains_est.ready or frame.t - self._spin_up_t > c.spin_up_max
-                    or not self.landed(est)):
+                    or self._lifted(est)):
                 self._spin_up_t = None
                 self.law.reset()  # what it integrated against the ground goes
             else:
@@ -366,15 +393,17 @@ class FlightStack:
                 self.lead.start(frame.rotor_speeds)
             elif landed:
                 self.lead.start((0.0,) * self.airframe.n_rotors)  # disarmed: stopped
-            # the ground spin-up: armed on the ground (the estimate landed: its altitude is
-            # relative to the start, so an airborne start looks landed too) with the rotors
-            # stopped (the last ESC report under half the hover speed; none known yet: the
-            # first report decides, in step)
+            # the ground spin-up: armed on the ground (the estimate near its start: its
+            # altitude is relative to the start, so an airborne start looks grounded too)
+            # with the rotors stopped (the last ESC report under half the hover speed; none
+            # known yet: the first report decides, in step)
             rpm = self._rpm_seen
             turning = rpm is not None and max(rpm) > 0.5 * self._omega_hover
-            self._spin_up_t = (frame.t if frame is not None and landed and not turning
+            grounded = est.altitude is not None and abs(est.altitude) < ARM_GROUND_BAND
+            self._spin_up_t = (frame.t if frame is not None and grounded and not turning
                                and self.config.motor_gain_estimation
                                and not self.gains_est.ready else None)
+            self._spin_up_alt = est.altitude if grounded else 0.0
             self._spin_up_probe = rpm is None
         took_off = self._mode == Mode.TAKEOFF
         self._mode = mode
@@ -446,6 +475,12 @@ class FlightStack:
 
     def hover_thrust_fraction(self) -> float:
         return self.airframe.mass * G / self.airframe.max_thrust()
+
+    def _lifted(self, est: Estimate) -> bool:
+        """Off the ground during the spin-up: risen or rising (SPIN_UP_LIFT, SPIN_UP_CLIMB)."""
+        alt, climb = est.altitude, est.climb_rate
+        return (alt is not None and alt > self._spin_up_alt + SPIN_UP_LIFT) or \
+            (climb is not None and climb > SPIN_UP_CLIMB)
 
     def landed(self, est: Estimate) -> bool:
         alt, climb = est.altitude, est.climb_rate

@@ -45,7 +45,11 @@ does that smoothly: w = 0 when both the measured speed and the speed the motor i
 (Ω̂, which a weak motor does not reach) are ``band · Ω_hover`` or more from hover. That
 includes the ground: armed and spun up to take-off speed the motors are in the band, and the
 gain is observable there from the ESC reports before the vehicle leaves the ground
-(:attr:`MotorGainEstimator.ready`: every σ under ``ready_sigma`` and no report far off). The gains are
+(:attr:`MotorGainEstimator.ready`: one ESC report in which every motor's speed is steady — no
+speed change over 2 % a sample, the commands' spread under ``steady_spread`` — and within
+``fast_error`` of the model, every σ under ``ready_sigma``; the prior σ is under it from the
+start, so a σ alone said "ready" on the first report of a spin-up, while the rotors were still
+accelerating, and a 0.7 motor took off unlearned). The gains are
 kept in ``[a_min, a_max]``; they start at ``initial`` (the airframe's nominal ``motor.gain``
 with :meth:`MotorGainConfig.for_airframe`). The mixer then commands ``f_mot⁻¹(Ω_d / a_i)``, so
 a weak motor is compensated.
@@ -94,8 +98,9 @@ class MotorGainConfig:
 class MotorGainEstimator:
     """``update(commands, omega_meas, v_batt, dt, t=None, latency=0.0) -> gains``.
 
-    ``gains`` a tuple of â_i, ``sigma`` their 1σ; ``ready`` True once every motor's σ fell
-    under ``ready_sigma`` (since the last :meth:`reset`).
+    ``gains`` a tuple of â_i, ``sigma`` their 1σ; ``ready`` True once one ESC report agreed
+    with the model on every motor, steady and within ``fast_error``, with every σ under
+    ``ready_sigma`` (since the last :meth:`reset`; the module docstring).
     """
 
     def __init__(self, airframe: Airframe, config: MotorGainConfig):
@@ -331,8 +336,9 @@ class MotorGainEstimator:
             a = self.a[i] + k * e
             self.a[i] = c.a_min if a < c.a_min else c.a_max if a > c.a_max else a
             self.p[i] = (1.0 - k) * p
-            if self.p[i] > c.ready_sigma ** 2 or far:
-                agree = False  # still uncertain, or far off (to be confirmed by the next)
+            steady = abs(change) < 0.02 and spread[i] < c.steady_spread
+            if self.p[i] > c.ready_sigma ** 2 or not steady or abs(e) > c.fast_error * self.a[i]:
+                agree = False  # still uncertain, settling, or off the model
         if agree:
             self.ready = True
         return self.gains

@@ -38,12 +38,6 @@ KNOWN_FAILING: dict[str, str] = {
     # 100 ms each way: ALT_HOLD swings > 1 m (quad-650), tilt steps slow
     "beab369eb0990c30": "fail: latency 100 ms quaternion quad-650 nav: altitude, tilt settling",
     "4a8754c24cbe0f2b": "fail: latency quaternion quad-1250 nav: tilt-right rise time",
-    # a motor at 0.7 on the slow-rotor quad-650 (EKF): tipped over in the take-off
-    "cf0a80c52519d761": "crash: weak-motor pid quad-650 ekf",
-    # new with issue 16's estimator fixes (merged after this slice was taken; not the
-    # compiled loop, MAVHIL_JIT=0 flies it the same): the navigation EKF on quad-offboard with
-    # a motor at 0.7 tips over at lift-off (115°) and is disarmed lying down; open
-    "c9e45c3ae1b223fc": "fail: weak-motor quaternion quad-offboard nav: take-off, hover alt",
 }
 
 

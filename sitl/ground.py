@@ -9,7 +9,10 @@ spring (which would sink and jitter at 1 kHz):
 - When the thrust exceeds the weight (``F_z < 0``) it takes off: a 'takeoff' event, then the
   rigid body integrates freely.
 - Airborne, a step that ends below the ground (z > 0) is a touchdown: a 'landing' event, or a
-  'crash' event if the vertical speed then exceeds ``airframe.crash_speed``; the vehicle comes
+  'crash' event if the vertical speed then exceeds ``airframe.crash_speed``, or if it comes down
+  tilted more than ``CRASH_TILT`` (on its side or upside down: the rotors strike the ground,
+  however slowly; cos tilt = 1 − 2(q_x² + q_y²), the body z axis against the world's); the
+  vehicle comes
   to rest on the ground. That step's acceleration is the stop, ``a_w = −v / h`` over the step
   ``h`` (:func:`impact`): the accelerometer feels the impact (averaged over a 20 ms radio frame,
   ``v / 0.02``: 5 g at 1 m/s, 15 g at the 3 m/s crash speed), as a real IMU does.
@@ -19,7 +22,9 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["GroundContact", "level", "rest", "impact"]
+__all__ = ["GroundContact", "level", "rest", "impact", "CRASH_TILT"]
+
+CRASH_TILT = math.radians(60.0)  # rad: a touchdown tilted more is a crash at any speed
 
 Quat = tuple[float, float, float, float]
 
@@ -51,10 +56,16 @@ class GroundContact:
     def touchdown(self, t: float, y: tuple) -> tuple:
         """Airborne state ``y`` (p, v, q, ω) that ended below ground → the resting state."""
         vz = y[5]
+        cos_tilt = 1.0 - 2.0 * (y[7] * y[7] + y[8] * y[8])
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, cos_tilt))))
         if vz > self.crash_speed:
             self.crashed = True
             self.events.append((t, "crash", f"touchdown at {vz:.2f} m/s "
                                              f"(crash speed {self.crash_speed:.2f} m/s)"))
+        elif tilt > math.degrees(CRASH_TILT):
+            self.crashed = True
+            self.events.append((t, "crash", f"touchdown at {vz:.2f} m/s tilted {tilt:.0f}° "
+                                             f"(over {math.degrees(CRASH_TILT):.0f}°)"))
         else:
             self.events.append((t, "landing", f"touchdown at {vz:.2f} m/s"))
         self.on_ground = True

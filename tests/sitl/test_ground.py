@@ -80,6 +80,24 @@ def test_hard_touchdown_is_a_crash(af):
     assert plant.truth().on_ground
 
 
+@pytest.mark.parametrize("tilt_deg, kind", [(30.0, "landing"), (59.0, "landing"),
+                                            (61.0, "crash"), (115.0, "crash"), (180.0, "crash")])
+def test_a_touchdown_on_its_side_or_top_is_a_crash_at_any_speed(af, tilt_deg, kind):
+    """Touching down slowly (0.5 m/s, far under the crash speed) tilted past 60°: the rotors
+    strike the ground. Before, a quad that flipped at lift-off and came down on its back at
+    2.7 m/s was scored "crashed no"."""
+    q = tuple(Rotation.from_euler("ZYX", [0.3, math.radians(tilt_deg), 0.0])
+              .as_quat(scalar_first=True))
+    plant = Plant(af, initial=InitialState(p_w=(0.0, 0.0, -0.01), v_w=(0.0, 0.0, 0.5),
+                                           q_wb=q, rotor_speeds=(0.0,) * 4))
+    plant.advance(0.2)
+    [(_, got, text)] = plant.events
+    assert got == kind and plant.ground.crashed == (kind == "crash")
+    v = float(text.split("at ")[1].split(" m/s")[0])
+    assert v < 1.0 < af.crash_speed
+    assert kind == "landing" or f"tilted {tilt_deg:.0f}°" in text
+
+
 def test_fly_up_land_take_off_again(af):
     plant = Plant(af)
     plant.set_command(thrust_command(af, plant, 1.3))

@@ -4,12 +4,14 @@ at ``mavhil up`` in tmux (tests/helpers/tmux_pilot.py), at 80 × 24 and 160 × 4
 tilt gain and reads it back from the vehicle, presses SPACE inside the parameter editor's field
 while armed and sees the vehicle disarm, flies take-off → climb → ATTITUDE → ALT_HOLD → land
 with no crash, reads the target altitude and the battery % on screen; then ``mavhil log`` on
-the session's three tlogs gives a summary and a PNG each. The script kills its tmux and every
+the session's three tlogs gives a summary and a PNG each; a second session closed with
+``tmux kill-session`` leaves no process (the 2 s is the bench's figure). The script kills its tmux and every
 process of the stack whatever happens."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -40,6 +42,7 @@ def test_a_person_flies_a_session_in_tmux(tmp_path, size):
     assert got["param_echo"] == pytest.approx(0.58)
     assert got["target_altitude_m"] > 1.0 and 0 < got["battery_pct"] <= 100
     assert not got["plant_crash"]
+    assert math.isfinite(got["kill_session_s"])  # none left (a 20 s backstop)
     assert got["mavhil_log_status"] == 0 and len(got["pngs"]) == 3
     for png in got["pngs"]:
         assert Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -9,8 +9,12 @@ b_z]`` (q = q_wb, body FRD → world NED; b the gyro bias in body axes, rad/s):
   ``∂q'/∂q = R_exp`` (right-multiplication by exp), ``∂q'/∂b = −dt L(q) J_exp``.
 - accelerometer: ``z = f_b / ‖f_b‖`` and ``h(q) = R(q)ᵀ u`` with ``u = (a_w − g)/‖a_w − g‖``
   (``−e_z`` up when unaccelerated), noise inflated by ``|‖f‖ − g|`` (a multirotor's accel
-  x/y read drag, not gravity, while it accelerates); with GPS, the tilt from velocity
-  matching (``velmatch``) enters as the same direction measurement.
+  x/y read drag, not gravity, while it accelerates) and, with GPS, by the horizontal
+  acceleration the last two GPS velocities show, ``|Δv_h / Δt| / g`` (a level multirotor
+  slowing down on its drag reads ‖f‖ ≈ g, yet its f is atan(a_h/g) off gravity: 11° at
+  2 m/s², which fused at 50 Hz turned the tilt by 3–4° after a π/4 recovery and fed a z gyro
+  bias of 1.6°/s); with GPS, the tilt from velocity matching (``velmatch``) enters as the
+  same direction measurement.
 - magnetometer, heading only: ``z = ψ_m`` from the field de-rotated by the estimated roll and
   pitch, ``h(q) = yaw(q) = atan2(2(wz + xy), 1 − 2(y² + z²))`` — a magnetic disturbance moves
   the heading, not the tilt. So its row is not the gradient of yaw(q), which away from level
@@ -385,6 +389,8 @@ class AttitudeEkf:
         self._last_mag = None
         self._f_lp = None
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
+        self._gps_prev = None  # (t, v_n, v_e) of the last GPS velocity
+        self._a_gps = 0.0  # m/s², the horizontal acceleration between the last two
 
     # ---- pieces
     def predict(self, gyro, dt: float) -> bool:
@@ -481,7 +487,7 @@ class AttitudeEkf:
         z = np.array([f_b[0] / fn, f_b[1] / fn, f_b[2] / fn])
         sigma = c.accel_noise / g
         if c.accel_model == "multirotor":
-            sigma += c.accel_norm_inflation * abs(fn - g) / g
+            sigma += c.accel_norm_inflation * (abs(fn - g) + self._a_gps) / g
             if self._t <= self._gps_until:
                 # a multirotor's accelerometer reads "level" whenever it accelerates: with GPS
                 # velocity matching available it only steadies the tilt
@@ -666,8 +672,25 @@ class AttitudeEkf:
             if finite(imu.accel_b):
                 self._vm.record(imu.t, self.q_wb, imu.accel_b, dt)
             if frame.gps is not None and self.config.accel_model == "multirotor":
+                self._gps_acceleration(frame.gps)
                 self._velocity_match(frame.gps, imu.mag_b)
         return self.estimate()
+
+    def _gps_acceleration(self, gps) -> None:
+        """``_a_gps``: |Δv_h| / Δt between this GPS velocity and the last (0 without a fix,
+        or when they are more than a second apart)."""
+        v = gps.v_w
+        if not (gps.fix and math.isfinite(gps.t) and finite(v[:2])):
+            self._gps_prev, self._a_gps = None, 0.0
+            return
+        prev = self._gps_prev
+        if prev is not None and prev[0] < gps.t <= prev[0] + 1.0:
+            dt = gps.t - prev[0]
+            self._a_gps = math.hypot(v[0] - prev[1], v[1] - prev[2]) / dt
+        elif prev is None or gps.t > prev[0] + 1.0:
+            self._a_gps = 0.0
+        if prev is None or gps.t > prev[0]:
+            self._gps_prev = (gps.t, v[0], v[1])
 
     def _velocity_match(self, gps, m_b) -> None:
         c = self.config

@@ -335,6 +335,7 @@ class AttitudeEkfConfig:
     mag_heading_noise: float = 0.03  # rad, 1σ
     gps_vel_noise: float = 0.05  # m/s, 1σ, for velocity matching
     gps_baseline: float = 1.0  # s
+    match_overlap: float = 5.0  # velocity matches a GPS sample is in (5 Hz × the baseline)
     accel_gps_inflation: float = 3.0  # accel σ factor while GPS velocity matching aids
     gate_p: float = 0.9999  # χ² gate probability
     reopen_s: float = 1.0  # s
@@ -706,7 +707,13 @@ class AttitudeEkf:
         # accelerometer does unless GPS already aids: its window integrates the attitude
         if (self._acc_bad_s == 0.0 or self._t <= self._gps_until) and self._mag_bad_s == 0.0:
             self._gps_until = self._t + 0.5
-            self.update_tilt(d, self._vm.noise(c.gps_vel_noise) * 2.0)
+            # successive matches share most of their window (a baseline holds
+            # match_overlap GPS samples), so their errors are correlated: each is fused with
+            # √overlap its own σ, not as an independent measurement (at 2σ the matches after
+            # an in-flight re-alignment steered the tilt 3° off on the IMU's vibration and
+            # the GPS noise they had in common)
+            self.update_tilt(d, self._vm.noise(c.gps_vel_noise) * 2.0
+                             * math.sqrt(c.match_overlap))
 
     @property
     def q_wb(self):

@@ -11,12 +11,13 @@ per event, named by it). Signals, sampled once per radio frame from ``plant.trut
   start until the error stays within ``scoring.tilt_band_deg``; NaN if it never does),
   ``rms_deg``, ``max_deg``, ``steady_state_deg`` (mean over the segment's last 0.5 s), and
   ``max_tilt_deg`` (of the body from level). When the target tilt steps by more than 1° at the
-  segment's start, also ``rise_time_s`` (10 → 90 %) and ``overshoot_pct`` of the tilt projected
+  segment's start, also ``rise_time_s`` (10 → 90 % of the response's final value, as
+  ``stepinfo``: :func:`_rise`) and ``overshoot_pct`` (past the target) of the tilt projected
   on the target's bearing.
 - ``altitude`` (m, up) against the altitude target (the take-off altitude; the start height
   of an airborne start; 0 after ``land``; a trajectory's reference height, frame by frame,
   then without rise time and overshoot): ``rise_time_s`` (10 → 90 % of the step from the
-  segment's start), ``settling_time_s`` (within ``max(altitude_band · |step|,
+  segment's start to its final value), ``settling_time_s`` (within ``max(altitude_band · |step|,
   altitude_band_min_m)``), ``overshoot_pct``, ``steady_state_error_m`` (target − mean of the
   last 0.5 s), ``rms_error_m``, ``max_error_m``.
 
@@ -159,8 +160,21 @@ def _settling(t: np.ndarray, err: np.ndarray, band: float, t0: float) -> float:
     return float(t[last + 1] - t0)
 
 
-def _rise(t: np.ndarray, y: np.ndarray, y0: float, r: float) -> float:
+def _rise(t: np.ndarray, y: np.ndarray, y0: float, r: float, y_end: float | None = None
+          ) -> float:
+    """10 → 90 % rise time (s) of the response ``y`` from ``y0`` toward the reference ``r``.
+
+    As textbooks and MATLAB's ``stepinfo`` define it, the percentages are of the response's own
+    final value ``y_end`` (its mean over the segment's last 0.5 s), not of the reference: how far
+    that is from ``r`` is the steady-state error, scored apart (``steady_state_deg``, the
+    settling band). Against the reference, a 12° tilt step that settled 1.5° short on the
+    estimator's accelerometer bias "never rose". A response that ends less than half the step
+    from where it began did not rise: NaN. ``y_end`` None: the reference (a step's own rise)."""
     d = r - y0
+    if y_end is not None:
+        if abs(y_end - y0) < 0.5 * abs(d):
+            return math.nan
+        d = y_end - y0
     s = (y - y0) / d
     lo, hi = np.nonzero(s >= 0.1)[0], np.nonzero(s >= 0.9)[0]
     if len(lo) == 0 or len(hi) == 0:
@@ -243,7 +257,7 @@ def score(result: FlightResult, thresholds: Thresholds = Thresholds()) -> dict:
                     proj = np.degrees(np.arcsin(np.clip((-axis[m][:, :2] @ (horiz / hn)),
                                                         -1.0, 1.0)))
                     y0 = float(np.degrees(np.arcsin(np.clip(-axis[k0][:2] @ (horiz / hn), -1, 1))))
-                    tl["rise_time_s"] = _rise(ts, proj, y0, th_d)
+                    tl["rise_time_s"] = _rise(ts, proj, y0, th_d, float(proj[tail].mean()))
                     tl["overshoot_pct"] = max(0.0, float((proj.max() - th_d) / abs(th_d - y0)
                                                          * 100.0)) if th_d != y0 else 0.0
                     tl["target_deg"] = th_d
@@ -263,7 +277,7 @@ def score(result: FlightResult, thresholds: Thresholds = Thresholds()) -> dict:
                      "rms_error_m": float(np.sqrt(np.mean(err * err))),
                      "max_error_m": float(np.abs(err).max())}
                 if not moving and abs(dstep) > band:
-                    a["rise_time_s"] = _rise(ts, y, y0, rr)
+                    a["rise_time_s"] = _rise(ts, y, y0, rr, float(y[tail].mean()))
                     a["overshoot_pct"] = max(0.0, float(np.max((y - rr) * np.sign(dstep))
                                                         / abs(dstep) * 100.0))
                 seg["altitude"] = a

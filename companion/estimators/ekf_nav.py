@@ -25,8 +25,12 @@ eqs. 11–19, on a strapdown model):
   walk (``gps_hgt_walk``) that GPS minus barometer observes; the GPS down speed, white, is
   fused as it is.
 - multirotor drag model on the accelerometer x/y: thrust is along body z, so
-  ``f_xy = −(k_d/m) (R(q)ᵀ v)_xy + b_a,xy``; it makes velocity and tilt observable between GPS
-  fixes (and through a GPS dropout) instead of assuming ``f ≈ −g``.
+  ``f_xy = −(k_d/m) (R(q)ᵀ v)_xy + b_a,xy``; it keeps velocity and tilt observable through a
+  GPS dropout instead of assuming ``f ≈ −g``. Only then: fused only when no GPS fix has been
+  fused for ``drag_without_gps_s``. The drag is the airspeed's and there is no wind state, so
+  in a wind the model is wrong by ``k_d/m · |w|`` (0.75 m/s² in 3 m/s): fused with GPS it
+  tilted the estimate 4° in the envelope's gusts. PX4's EKF2 likewise leaves drag fusion off
+  by default (``EKF2_DRAG_CTRL``) and fuses it with wind states when it is on.
 - magnetometer, heading only (``h_yaw``), as in the attitude EKF.
 Every block is χ²-gated (``gated_fuse``); rejected samples are counted. When the motion
 measurements (drag, GPS) stay rejected, or the accelerometer points more than 20° from the
@@ -130,6 +134,7 @@ class NavEkfConfig:
     gps_hgt_walk: float = 0.15  # m/√s, drive of the GPS height error's random walk
     drag_c: float = 0.25  # k_d / m, 1/s (0 disables the drag measurement)
     drag_noise: float = 0.3  # m/s², model error of the drag measurement
+    drag_without_gps_s: float = 1.0  # s without a fused GPS fix before drag is fused
     mag_heading_noise: float = 0.03  # rad
     baro_noise: float = 0.15  # m
     range_noise: float = 0.03  # m
@@ -288,8 +293,8 @@ class NavEkf:
         self._hist.append((frame.t, x[P_].copy(), x[V_].copy()))
         self._hist_t.append(frame.t)
         blocks = []
-        # drag model on accel x/y
-        if c.drag_c > 0.0:
+        # drag model on accel x/y, through a GPS gap only (module docstring)
+        if c.drag_c > 0.0 and frame.t - self._gps_ok_t > c.drag_without_gps_s:
             blocks.append((np.array(imu.accel_b[:2]), H_drag(x, c.drag_c), h_drag(x, c.drag_c),
                            np.eye(2) * c.drag_noise ** 2, self._gates[2], False))
         # magnetometer heading

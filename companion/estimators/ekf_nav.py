@@ -1,8 +1,8 @@
 """Navigation EKF: position, velocity, attitude, gyro and accelerometer bias, barometer offset,
-GPS height error.
+GPS height error, wind.
 
-State (18): ``x = [p_w (3, m NED), v_w (3, m/s NED), q_wb (4), b_g (3, rad/s body),
-b_a (3, m/s² body), b_baro (1, m), b_gz (1, m NED down)]``. filterpy's ExtendedKalmanFilter
+State (20): ``x = [p_w (3, m NED), v_w (3, m/s NED), q_wb (4), b_g (3, rad/s body),
+b_a (3, m/s² body), b_baro (1, m), b_gz (1, m NED down), w (2, m/s, wind north and east)]``. filterpy's ExtendedKalmanFilter
 holds x and P; the model (the disturbance study's EKF, pid-ekf-disturbance-noise.txt
 eqs. 11–19, on a strapdown model):
 
@@ -25,12 +25,11 @@ eqs. 11–19, on a strapdown model):
   walk (``gps_hgt_walk``) that GPS minus barometer observes; the GPS down speed, white, is
   fused as it is.
 - multirotor drag model on the accelerometer x/y: thrust is along body z, so
-  ``f_xy = −(k_d/m) (R(q)ᵀ v)_xy + b_a,xy``; it keeps velocity and tilt observable through a
-  GPS dropout instead of assuming ``f ≈ −g``. Only then: fused only when no GPS fix has been
-  fused for ``drag_without_gps_s``. The drag is the airspeed's and there is no wind state, so
-  in a wind the model is wrong by ``k_d/m · |w|`` (0.75 m/s² in 3 m/s): fused with GPS it
-  tilted the estimate 4° in the envelope's gusts. PX4's EKF2 likewise leaves drag fusion off
-  by default (``EKF2_DRAG_CTRL``) and fuses it with wind states when it is on.
+  ``f_xy = −(k_d/m) (R(q)ᵀ (v − w))_xy + b_a,xy``, the drag of the airspeed ``v − w`` (w the
+  horizontal wind, a random walk ``wind_walk``, as PX4's EKF2 estimates it for its drag fusion);
+  it makes velocity and tilt observable between GPS fixes (and through a GPS dropout) instead of
+  assuming ``f ≈ −g``. Without the wind (the ground speed's drag) the model was off by
+  ``k_d/m · |w|`` (0.75 m/s² in 3 m/s) and tilted the estimate 4° in the envelope's gusts.
 - magnetometer, heading only (``h_yaw``), as in the attitude EKF.
 Every block is χ²-gated (``gated_fuse``); rejected samples are counted. When the motion
 measurements (drag, GPS) stay rejected, or the accelerometer points more than 20° from the
@@ -61,9 +60,9 @@ from mavhil.measurements import SensorFrame
 
 __all__ = ["NavEkfConfig", "NavEkf", "for_airframe", "f_nav", "F_nav", "h_drag", "H_drag"]
 
-N = 18
-P_, V_, Q_, BG, BA, BB, BGZ = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), \
-    slice(13, 16), 16, 17
+N = 20
+P_, V_, Q_, BG, BA, BB, BGZ, W_ = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), \
+    slice(13, 16), 16, 17, slice(18, 20)
 _CONJ = np.diag([1.0, -1.0, -1.0, -1.0])
 
 
@@ -82,7 +81,7 @@ def f_nav(x: np.ndarray, gyro, accel, dt: float, g: float = GRAVITY) -> np.ndarr
 
 
 def F_nav(x: np.ndarray, gyro, accel, dt: float) -> np.ndarray:
-    """``∂f_nav/∂x`` (17 × 17)."""
+    """``∂f_nav/∂x`` (N × N; the biases and the wind are constants of the transition)."""
     q = x[Q_]
     u = (accel[0] - x[13], accel[1] - x[14], accel[2] - x[15])
     qc = _CONJ @ q
@@ -108,17 +107,25 @@ def _rot(q) -> np.ndarray:
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
+def _airspeed(x: np.ndarray) -> np.ndarray:
+    """``v − w`` (m/s NED): the wind is horizontal."""
+    return np.array([x[3] - x[18], x[4] - x[19], x[5]])
+
+
 def h_drag(x: np.ndarray, c: float) -> np.ndarray:
-    """Accelerometer x/y on a multirotor: ``−c (R(q)ᵀ v)_xy + b_a,xy``, c = k_d/m (1/s)."""
-    vb = h_dir(x[Q_], x[V_])
+    """Accelerometer x/y on a multirotor: ``−c (R(q)ᵀ (v − w))_xy + b_a,xy``, c = k_d/m
+    (1/s)."""
+    vb = h_dir(x[Q_], _airspeed(x))
     return np.array([-c * vb[0] + x[13], -c * vb[1] + x[14]])
 
 
 def H_drag(x: np.ndarray, c: float) -> np.ndarray:
-    """``∂h_drag/∂x`` (2 × 17)."""
+    """``∂h_drag/∂x`` (2 × N)."""
     H = np.zeros((2, N))
-    H[:, Q_] = -c * H_dir(x[Q_], x[V_])[:2, :4]
-    H[:, V_] = -c * _rot(x[Q_]).T[:2]
+    H[:, Q_] = -c * H_dir(x[Q_], _airspeed(x))[:2, :4]
+    rt = _rot(x[Q_]).T[:2]
+    H[:, V_] = -c * rt
+    H[:, W_] = c * rt[:, :2]
     H[0, 13] = 1.0
     H[1, 14] = 1.0
     return H
@@ -132,9 +139,10 @@ class NavEkfConfig:
     accel_bias_walk: float = 2e-3  # m/s²/√s
     baro_walk: float = 0.005  # m/√s, barometer offset drift (weather: ≈ 1 hPa an hour)
     gps_hgt_walk: float = 0.15  # m/√s, drive of the GPS height error's random walk
+    wind_walk: float = 0.05  # m/s/√s, the horizontal wind's random walk (gusts)
+    p0_wind: float = 3.0  # m/s, the wind's spread at the start
     drag_c: float = 0.25  # k_d / m, 1/s (0 disables the drag measurement)
     drag_noise: float = 0.3  # m/s², model error of the drag measurement
-    drag_without_gps_s: float = 1.0  # s without a fused GPS fix before drag is fused
     mag_heading_noise: float = 0.03  # rad
     baro_noise: float = 0.15  # m
     range_noise: float = 0.03  # m
@@ -176,7 +184,7 @@ class NavEkf:
         ekf.x = x.reshape(N, 1)
         ekf.P = np.diag([c.p0_pos ** 2] * 3 + [c.p0_vel ** 2] * 3 + [c.p0_att ** 2] * 4
                         + [c.p0_gyro_bias ** 2] * 3 + [c.p0_accel_bias ** 2] * 3
-                        + [c.p0_baro ** 2, c.p0_gps_hgt ** 2])
+                        + [c.p0_baro ** 2, c.p0_gps_hgt ** 2] + [c.p0_wind ** 2] * 2)
         self._ekf = ekf
         self._t = 0.0
         self._omega = (0.0, 0.0, 0.0)
@@ -235,6 +243,7 @@ class NavEkf:
         Q[BA, BA] = np.eye(3) * c.accel_bias_walk ** 2 * dt
         Q[BB, BB] = c.baro_walk ** 2 * dt
         Q[BGZ, BGZ] = c.gps_hgt_walk ** 2 * dt
+        Q[W_, W_] = np.eye(2) * c.wind_walk ** 2 * dt
         ekf.P = F @ ekf.P @ F.T + Q
         self._set_x(xn)
         self._omega = (gyro[0] - xn[10], gyro[1] - xn[11], gyro[2] - xn[12])
@@ -293,8 +302,8 @@ class NavEkf:
         self._hist.append((frame.t, x[P_].copy(), x[V_].copy()))
         self._hist_t.append(frame.t)
         blocks = []
-        # drag model on accel x/y, through a GPS gap only (module docstring)
-        if c.drag_c > 0.0 and frame.t - self._gps_ok_t > c.drag_without_gps_s:
+        # drag model on accel x/y
+        if c.drag_c > 0.0:
             blocks.append((np.array(imu.accel_b[:2]), H_drag(x, c.drag_c), h_drag(x, c.drag_c),
                            np.eye(2) * c.drag_noise ** 2, self._gates[2], False))
         # magnetometer heading
@@ -386,13 +395,15 @@ class NavEkf:
         x = self.x.copy()
         x[Q_] = accel_mag_quat(f_b, m_b, c.mag_w, method="triad", gravity=c.gravity)
         P = self._ekf.P
-        for sl in (Q_, V_, BA):
+        for sl in (Q_, V_, BA, W_):
             P[sl, :] = 0.0
             P[:, sl] = 0.0
         P[Q_, Q_] = np.eye(4) * 0.03 ** 2
         P[V_, V_] = np.eye(3) * c.p0_vel ** 2
         P[BA, BA] = np.eye(3) * c.p0_accel_bias ** 2
+        P[W_, W_] = np.eye(2) * c.p0_wind ** 2
         x[BA] = 0.0
+        x[W_] = 0.0  # what the drag model explained with the wrong attitude
         if gps is not None and finite(gps.v_w):
             x[V_] = gps.v_w
         self._ekf.P = P

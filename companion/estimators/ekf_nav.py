@@ -34,7 +34,14 @@ eqs. 11–19, on a strapdown model):
 Every block is χ²-gated (``gated_fuse``); rejected samples are counted. When the motion
 measurements (drag, GPS) stay rejected, or the accelerometer points more than 20° from the
 estimated "up" with ``‖f‖ ≈ g``, for ``realign_s``, the attitude is far off (e.g. 90°): it is re-levelled from accelerometer + magnetometer (TRIAD)
-with velocity from GPS, as PX4's EKF2 resets on sustained innovation failures.
+with velocity from GPS, as PX4's EKF2 resets on sustained innovation failures. That cannot find a
+tilt lost in flight: a multirotor's accelerometer reads thrust, along body z, so it agrees with
+any attitude (released at π/4 the filter stayed 4.5° off). So, as the attitude EKF does
+(ekf_attitude.py, velmatch.py), each GPS velocity is also matched against ``∫ R̂ f dt`` over a
+1 s baseline: two matches in a row more than ``realign_deg`` off re-align the attitude on the
+second and the field (``VelocityMatcher.realigned``, TRIAD), the velocity taken from GPS; from
+there GPS fusion converges it (a single far match is the window of a filter still turning,
+e.g. after a re-levelling, and is not trusted).
 """
 
 from __future__ import annotations
@@ -51,6 +58,7 @@ from scipy.stats import chi2
 from companion.estimate import Estimate, EstimatorHealth
 from companion.estimators.altitude import BaroAltitude
 from companion.estimators.quest import accel_mag_quat
+from companion.estimators.velmatch import VelocityMatcher
 from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite
 from companion.estimators.ekf_attitude import H_dir, H_yaw, gated_fuse, h_dir, h_yaw, \
     mag_yaw, quat_exp_jacobian, _lmat, _rmat
@@ -161,6 +169,8 @@ class NavEkfConfig:
     p0_baro: float = 0.15  # m, the barometer offset's spread at the start: one sample's noise
     p0_gps_hgt: float = 1.0  # m, the GPS height error's spread at the start
     realign_s: float = 1.0  # s of continuous rejection (unaccelerated) before re-levelling
+    realign_deg: float = 10.0  # deg; two velocity matches this far off re-align the attitude
+    gps_baseline: float = 1.0  # s, the velocity-matching window
     gravity: float = GRAVITY
     history_s: float = 1.0  # s of state history for delayed GPS
 
@@ -198,6 +208,9 @@ class NavEkf:
         self._good_s = 0.0
         self._bad_s = 0.0
         self._realigned = 0
+        self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
+        self._far_match = False  # the last velocity match was realign_deg off
+        self._accel_off = False  # level flight, the accelerometer 20° off the estimated up
 
     @property
     def x(self) -> np.ndarray:
@@ -380,35 +393,68 @@ class NavEkf:
         f = imu.accel_b
         fn = math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
         level_flight = abs(fn - c.gravity) < 0.05 * c.gravity
+        self._accel_off = False
         if level_flight:
             d = h_dir(self.x[Q_], (0.0, 0.0, 1.0))
             if -(d[0] * f[0] + d[1] * f[1] + d[2] * f[2]) / fn < math.cos(math.radians(20.0)):
-                motion_bad = True
+                motion_bad = self._accel_off = True
         self._bad_s = self._bad_s + dt if motion_bad else 0.0
         if self._bad_s > c.realign_s and level_flight and m is not None and finite(m):
             self._realign(f, m, gps if gps is not None and gps.fix else None)
             self._bad_s = 0.0
+        if finite(f):
+            self._vm.record(imu.t, tuple(self.x[Q_]), f, dt)
+        if gps is not None:
+            self._velocity_match(gps, m)
         return self.estimate()
+
+    def _velocity_match(self, gps, m_b) -> None:
+        """Re-align on two GPS velocity matches in a row far off the estimate (module
+        docstring)."""
+        c = self.config
+        if self._vm.gps(gps) is None:
+            return
+        # an accelerometer 20° off "up" in level flight: the re-levelling's case, not this
+        far = self._vm.mismatch_deg() > c.realign_deg and not self._accel_off
+        if not (far and self._far_match):
+            self._far_match = far
+            return
+        q = self._vm.realigned(tuple(self.x[Q_]), m_b if m_b is not None and finite(m_b)
+                               else None, c.mag_w)
+        self._reset_attitude(np.asarray(q), gps if gps.fix else None, sigma=0.02)
 
     def _realign(self, f_b, m_b, gps) -> None:
         c = self.config
+        self._reset_attitude(accel_mag_quat(f_b, m_b, c.mag_w, method="triad",
+                                            gravity=c.gravity), gps)
+
+    def _reset_attitude(self, q, gps, sigma: float = 0.03) -> None:
+        """Take the attitude ``q``; velocity, both biases and the wind start afresh (the
+        velocity from ``gps`` when it has one)."""
+        c = self.config
         x = self.x.copy()
-        x[Q_] = accel_mag_quat(f_b, m_b, c.mag_w, method="triad", gravity=c.gravity)
+        x[Q_] = q
         P = self._ekf.P
-        for sl in (Q_, V_, BA, W_):
+        for sl in (Q_, V_, BG, BA, W_):
             P[sl, :] = 0.0
             P[:, sl] = 0.0
-        P[Q_, Q_] = np.eye(4) * 0.03 ** 2
+        P[Q_, Q_] = np.eye(4) * sigma ** 2
         P[V_, V_] = np.eye(3) * c.p0_vel ** 2
+        P[BG, BG] = np.eye(3) * c.p0_gyro_bias ** 2
         P[BA, BA] = np.eye(3) * c.p0_accel_bias ** 2
         P[W_, W_] = np.eye(2) * c.p0_wind ** 2
+        x[BG] = 0.0  # a bias learned while the attitude was this far off is meaningless
         x[BA] = 0.0
         x[W_] = 0.0  # what the drag model explained with the wrong attitude
-        if gps is not None and finite(gps.v_w):
-            x[V_] = gps.v_w
+        if gps is not None and finite(gps.v_w[:2]):
+            x[3], x[4] = gps.v_w[0], gps.v_w[1]
+            if math.isfinite(gps.v_w[2]):
+                x[5] = gps.v_w[2]
         self._ekf.P = P
         self._set_x(x)
         self._realigned += 1
+        self._vm = VelocityMatcher(c.gps_baseline, c.gravity)  # it integrated the old attitude
+        self._far_match = False
 
     @property
     def realignments(self) -> int:

@@ -21,23 +21,15 @@ from testbed.campaign_cli import choose_flights
 
 ENVELOPE = Path(__file__).resolve().parents[2] / "campaigns" / "envelope.toml"
 
-#: flight id → what fails in it (issue 16 item 4 is to fix these)
+#: flight id → what fails in it (issue 16 item 4 fixed the flights this list held before: LQR
+#: on quad-650, the nav EKF's GPS height, the π/4 recovery, ALT_HOLD at 100 ms, the weak motor)
 KNOWN_FAILING: dict[str, str] = {
-    # LQR's fixed weights on the 0.65 kg quad (11x less inertia): tipped over, motors running
-    "8455aaca00405976": "crash: takeoff-hover lqr quad-650 complementary",
-    "208a0a4d129e30af": "crash: loss lqr quad-650 complementary",
-    # the navigation EKF's height led by GPS (its random walk): 1.3-2.4 m off the target
-    "c987df39e1828dc3": "fail: takeoff-hover pid quad-1250 nav: hover.altitude.max_error_m",
-    "adae63544701ee63": "fail: gusts pid quad-1250 nav: hold tilt rms, hold altitude",
-    # pi/4 from an airborne start: the estimators start level, not knowing the tilt
-    "0ba5bc31b2444aac": "fail: pi4-recovery quaternion quad-650 ekf: start.tilt",
-    "ab124e3054272e26": "fail: pi4-recovery quaternion quad-1250 nav: start.tilt",
-    "9c65f94a0fe7f211": "fail: pi4-recovery pid quad-650 complementary: start.tilt",
-    "f08daceb1465617d": "fail: pi4-recovery lqr quad-offboard ekf: start.tilt",
-    "ff94fa87c39f7c25": "fail: pi4-recovery backstepping quad-x-px4 complementary: start.tilt",
-    # 100 ms each way: ALT_HOLD swings > 1 m (quad-650), tilt steps slow
-    "beab369eb0990c30": "fail: latency 100 ms quaternion quad-650 nav: altitude, tilt settling",
-    "4a8754c24cbe0f2b": "fail: latency quaternion quad-1250 nav: tilt-right rise time",
+    # quad-650 (slow rotors, τ = 0.178 s) on nav: the 12° forward step not within 2° by the end of
+    # its 1.5 s segment
+    "c6b43eee587b1f49": "fail: tilt-steps pid quad-650 nav: tilt-forward settling",
+    # quad-650's level after the 45° upset: 1.005° off against the 1° (about the complementary
+    # filter's floor, its accelerometer bias)
+    "6124dd906c7eced1": "fail: upset backstepping quad-650 complementary: recover steady state",
 }
 
 

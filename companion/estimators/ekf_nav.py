@@ -2,9 +2,9 @@
 GPS height error, wind.
 
 State (20): ``x = [p_w (3, m NED), v_w (3, m/s NED), q_wb (4), b_g (3, rad/s body),
-b_a (3, m/s² body), b_baro (1, m), b_gz (1, m NED down), w (2, m/s, wind north and east)]``. filterpy's ExtendedKalmanFilter
-holds x and P; the model (the disturbance study's EKF, pid-ekf-disturbance-noise.txt
-eqs. 11–19, on a strapdown model):
+b_a (3, m/s² body), b_baro (1, m), b_gz (1, m NED down), w (2, m/s, wind north and east)]``.
+filterpy's ExtendedKalmanFilter holds x and P; the model (the disturbance study's EKF,
+pid-ekf-disturbance-noise.txt eqs. 11–19, on a strapdown model):
 
 - predict with the IMU as input, ``u = f_b − b_a``, ``a_w = R(q) u + g``:
   ``p' = p + v dt + ½ a_w dt²``, ``v' = v + a_w dt``, ``q' = q ⊗ exp((ω − b_g) dt)``.

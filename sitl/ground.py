@@ -12,9 +12,10 @@ spring (which would sink and jitter at 1 kHz):
   'crash' event if the vertical speed then exceeds ``airframe.crash_speed``, or if it comes down
   tilted more than ``CRASH_TILT`` (on its side or upside down: the rotors strike the ground,
   however slowly; cos tilt = 1 − 2(q_x² + q_y²), the body z axis against the world's); the
-  vehicle comes to rest on the ground. That step's acceleration is the stop, ``a_w = −v / h`` over the step
-  ``h`` (:func:`impact`): the accelerometer feels the impact (averaged over a 20 ms radio frame,
-  ``v / 0.02``: 5 g at 1 m/s, 15 g at the 3 m/s crash speed), as a real IMU does.
+  vehicle comes to rest on the ground. That step's acceleration is the stop, ``a_w = −v / h``
+  over the step ``h`` (:func:`impact`): the accelerometer feels the impact (averaged over a
+  20 ms radio frame, ``v / 0.02``: 5 g at 1 m/s, 15 g at the 3 m/s crash speed), as a real IMU
+  does.
 """
 
 from __future__ import annotations

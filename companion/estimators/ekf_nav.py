@@ -33,9 +33,9 @@ pid-ekf-disturbance-noise.txt eqs. 11–19, on a strapdown model):
 - magnetometer, heading only (``h_yaw``), as in the attitude EKF.
 Every block is χ²-gated (``gated_fuse``); rejected samples are counted. When the motion
 measurements (drag, GPS) stay rejected, or the accelerometer points more than 20° from the
-estimated "up" with ``‖f‖ ≈ g``, for ``realign_s``, the attitude is far off (e.g. 90°): it is re-levelled from accelerometer + magnetometer (TRIAD)
-with velocity from GPS, as PX4's EKF2 resets on sustained innovation failures. That cannot find a
-tilt lost in flight: a multirotor's accelerometer reads thrust, along body z, so it agrees with
+estimated "up" with ``‖f‖ ≈ g``, for ``realign_s``, the attitude is far off (e.g. 90°): it is
+re-levelled from accelerometer + magnetometer (TRIAD) with velocity from GPS, as PX4's EKF2
+resets on sustained innovation failures. That cannot find a tilt lost in flight: a multirotor's accelerometer reads thrust, along body z, so it agrees with
 any attitude (released at π/4 the filter stayed 4.5° off). So, as the attitude EKF does
 (ekf_attitude.py, velmatch.py), each GPS velocity is also matched against ``∫ R̂ f dt`` over a
 1 s baseline: two matches in a row more than ``realign_deg`` off re-align the attitude on the

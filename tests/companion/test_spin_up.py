@@ -3,10 +3,10 @@ the collective is held at ``spin_up_thrust`` × weight until the ESC reports hav
 motor's gain, so a weak motor is compensated before the vehicle leaves the ground.
 
 On the ground the barometer-led altitude wanders ±0.2 m. Before, the spin-up began only when
-the estimate was under ``landed``'s 0.15 m and ended as soon as it was not: with seed 2 (complementary) or 4 (nav)
-(the estimate 0.15–0.18 m at arming, or over 0.15 m or 0.3 m/s during the spin-up) the take-off went straight to climb thrust on an unlearned
-motor at 0.7 and quad-offboard flipped at lift-off (115°), the envelope campaign's flight
-c9e45c3ae1b223fc."""
+the estimate was under ``landed``'s 0.15 m and ended as soon as it was not: with seed 2
+(complementary) or 4 (nav) (the estimate 0.15–0.18 m at arming, or over 0.15 m or 0.3 m/s
+during the spin-up) the take-off went straight to climb thrust on an unlearned motor at 0.7 and
+quad-offboard flipped at lift-off (115°), the envelope campaign's flight c9e45c3ae1b223fc."""
 
 from __future__ import annotations
 

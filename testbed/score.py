@@ -165,7 +165,8 @@ def _rise(t: np.ndarray, y: np.ndarray, y0: float, r: float, y_end: float | None
     """10 → 90 % rise time (s) of the response ``y`` from ``y0`` toward the reference ``r``.
 
     As textbooks and MATLAB's ``stepinfo`` define it, the percentages are of the response's own
-    final value ``y_end`` (its mean over the segment's last 0.5 s), not of the reference: how far
+    final value ``y_end`` (the segment's last sample, stepinfo's default; a mean over the last
+    0.5 s took in the rise itself in a short segment), not of the reference: how far
     that is from ``r`` is the steady-state error, scored apart (``steady_state_deg``, the
     settling band). Against the reference, a 12° tilt step that settled 1.5° short on the
     estimator's accelerometer bias "never rose". A response that ends less than half the step
@@ -257,7 +258,7 @@ def score(result: FlightResult, thresholds: Thresholds = Thresholds()) -> dict:
                     proj = np.degrees(np.arcsin(np.clip((-axis[m][:, :2] @ (horiz / hn)),
                                                         -1.0, 1.0)))
                     y0 = float(np.degrees(np.arcsin(np.clip(-axis[k0][:2] @ (horiz / hn), -1, 1))))
-                    tl["rise_time_s"] = _rise(ts, proj, y0, th_d, float(proj[tail].mean()))
+                    tl["rise_time_s"] = _rise(ts, proj, y0, th_d, float(proj[-1]))
                     tl["overshoot_pct"] = max(0.0, float((proj.max() - th_d) / abs(th_d - y0)
                                                          * 100.0)) if th_d != y0 else 0.0
                     tl["target_deg"] = th_d
@@ -277,7 +278,7 @@ def score(result: FlightResult, thresholds: Thresholds = Thresholds()) -> dict:
                      "rms_error_m": float(np.sqrt(np.mean(err * err))),
                      "max_error_m": float(np.abs(err).max())}
                 if not moving and abs(dstep) > band:
-                    a["rise_time_s"] = _rise(ts, y, y0, rr, float(y[tail].mean()))
+                    a["rise_time_s"] = _rise(ts, y, y0, rr, float(y[-1]))
                     a["overshoot_pct"] = max(0.0, float(np.max((y - rr) * np.sign(dstep))
                                                         / abs(dstep) * 100.0))
                 seg["altitude"] = a

@@ -127,9 +127,9 @@ def test_the_cli_flies_on_an_existing_scheduler_and_reports(tmp_path, capsys):
     pytest.importorskip("matplotlib")
     from testbed.cli import main
 
-    # at 60 ms each way the quaternion PD's tilt step is not reached in 0.35 s: failures
+    # neither law here rises through its 12° tilt step in 0.1 s (both take 0.30–0.32 s): failures
     path = write_campaign(tmp_path, criteria="[[criteria]]\nmetric = 'tilt.tilt.rise_time_s'"
-                                             "\nmax = 0.35\n")
+                                             "\nmax = 0.1\n")
     results = tmp_path / "results"
     with dask_processes(2) as cluster:
         proc = _campaign_cli(str(path), "--out", str(results), "--scheduler", cluster.address,

@@ -1,5 +1,5 @@
 """The rise time the scoring reports (testbed/score.py ``_rise``): 10 → 90 % of the response's
-own final value, as textbooks and MATLAB's ``stepinfo`` define it."""
+own final value (its last sample), as textbooks and MATLAB's ``stepinfo`` define it."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def first_order(final: float) -> np.ndarray:
 
 def test_a_first_order_step_rises_in_tau_ln_9():
     y = first_order(12.0)
-    assert _rise(T, y, 0.0, 12.0, float(y[-500:].mean())) == pytest.approx(TAU * math.log(9.0),
+    assert _rise(T, y, 0.0, 12.0, float(y[-1])) == pytest.approx(TAU * math.log(9.0),
                                                                            abs=2e-3)
     assert _rise(T, y, 0.0, 12.0) == pytest.approx(TAU * math.log(9.0), abs=2e-3)
 
@@ -31,11 +31,11 @@ def test_an_offset_final_value_still_rises_at_the_same_speed():
     90 % (10.8°), and was "no rise" (NaN)."""
     y = first_order(10.5)
     assert math.isnan(_rise(T, y, 0.0, 12.0))
-    assert _rise(T, y, 0.0, 12.0, float(y[-500:].mean())) == pytest.approx(TAU * math.log(9.0),
+    assert _rise(T, y, 0.0, 12.0, float(y[-1])) == pytest.approx(TAU * math.log(9.0),
                                                                            abs=2e-3)
 
 
 @pytest.mark.parametrize("final", [0.0, 5.0, -3.0])
 def test_a_response_that_ends_under_half_the_step_did_not_rise(final):
     y = first_order(final)
-    assert math.isnan(_rise(T, y, 0.0, 12.0, float(y[-500:].mean())))
+    assert math.isnan(_rise(T, y, 0.0, 12.0, float(y[-1])))

@@ -165,8 +165,7 @@ def _rise(t: np.ndarray, y: np.ndarray, y0: float, r: float, y_end: float | None
     """10 → 90 % rise time (s) of the response ``y`` from ``y0`` toward the reference ``r``.
 
     As textbooks and MATLAB's ``stepinfo`` define it, the percentages are of the response's own
-    final value ``y_end`` (the segment's last sample, stepinfo's default; a mean over the last
-    0.5 s took in the rise itself in a short segment), not of the reference: how far
+    final value ``y_end`` (:func:`_final`), not of the reference: how far
     that is from ``r`` is the steady-state error, scored apart (``steady_state_deg``, the
     settling band). Against the reference, a 12° tilt step that settled 1.5° short on the
     estimator's accelerometer bias "never rose". A response that ends less than half the step
@@ -181,6 +180,14 @@ def _rise(t: np.ndarray, y: np.ndarray, y0: float, r: float, y_end: float | None
     if len(lo) == 0 or len(hi) == 0:
         return math.nan
     return float(t[hi[0]] - t[lo[0]])
+
+
+def _final(t: np.ndarray, y: np.ndarray, t0: float, t1: float) -> float:
+    """A segment's final value: the mean over its last ``TAIL_S``, or its second half when
+    that is shorter (the last 0.5 s of a 0.6 s segment is mostly the rise; a single last sample
+    is a point of whatever ringing is left)."""
+    m = t >= max(t1 - TAIL_S, 0.5 * (t0 + t1)) - 1e-9
+    return float(y[m].mean()) if m.any() else float(y[-1])
 
 
 def _tail(t: np.ndarray, t1: float) -> np.ndarray:
@@ -258,7 +265,7 @@ def score(result: FlightResult, thresholds: Thresholds = Thresholds()) -> dict:
                     proj = np.degrees(np.arcsin(np.clip((-axis[m][:, :2] @ (horiz / hn)),
                                                         -1.0, 1.0)))
                     y0 = float(np.degrees(np.arcsin(np.clip(-axis[k0][:2] @ (horiz / hn), -1, 1))))
-                    tl["rise_time_s"] = _rise(ts, proj, y0, th_d, float(proj[-1]))
+                    tl["rise_time_s"] = _rise(ts, proj, y0, th_d, _final(ts, proj, t0, t1))
                     tl["overshoot_pct"] = max(0.0, float((proj.max() - th_d) / abs(th_d - y0)
                                                          * 100.0)) if th_d != y0 else 0.0
                     tl["target_deg"] = th_d
@@ -278,7 +285,7 @@ def score(result: FlightResult, thresholds: Thresholds = Thresholds()) -> dict:
                      "rms_error_m": float(np.sqrt(np.mean(err * err))),
                      "max_error_m": float(np.abs(err).max())}
                 if not moving and abs(dstep) > band:
-                    a["rise_time_s"] = _rise(ts, y, y0, rr, float(y[-1]))
+                    a["rise_time_s"] = _rise(ts, y, y0, rr, _final(ts, y, t0, t1))
                     a["overshoot_pct"] = max(0.0, float(np.max((y - rr) * np.sign(dstep))
                                                         / abs(dstep) * 100.0))
                 seg["altitude"] = a

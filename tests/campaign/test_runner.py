@@ -95,7 +95,9 @@ def _end(proc: subprocess.Popen) -> None:
 
 
 def test_ctrl_c_keeps_every_finished_flight_and_the_same_command_resumes(tmp_path):
-    path = write_campaign(tmp_path, duration=3.0)
+    # 20 s flights (0.5–1 s each in-process): 3 s ones were all done 2 s in on a quiet
+    # machine, before the Ctrl-C sent at the first one reached the campaign
+    path = write_campaign(tmp_path, duration=20.0)
     results = tmp_path / "results"
     args = (str(path), "--out", str(results), "--workers", "2")
     proc = _campaign_cli(*args)  # batches of 25 > 12 flights: nothing written before Ctrl-C

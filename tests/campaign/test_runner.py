@@ -8,6 +8,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -102,8 +103,10 @@ def test_ctrl_c_keeps_every_finished_flight_and_the_same_command_resumes(tmp_pat
     args = (str(path), "--out", str(results), "--workers", "2")
     proc = _campaign_cli(*args)  # batches of 25 > 12 flights: nothing written before Ctrl-C
     try:
-        for line in proc.stderr:  # the progress line of the first flight finished
-            if " 1/12 " in line:
+        for line in proc.stderr:  # the first progress line with a flight finished (two
+            # may finish together: the first line can be " 2/12 ")
+            done = re.search(r" (\d+)/12 ", line)
+            if done and int(done.group(1)) >= 1:
                 break
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)

@@ -21,7 +21,7 @@ then quits (ctrl+q), runs ``mavhil log`` on the session's tlogs (the console's, 
 companion's, the plant's) with ``--plot``, and kills the tmux session whatever happened.
 Last, a second session of the same size is closed as a terminal is (``tmux kill-session``
 once the console is up): ``kill_session_s`` is the time until no process of it is left
-(issue 15: within 2 s).
+(issue 15: within 2 s), ``kill_session_left`` the pids still running after 20 s.
 Prints a line per step and, with ``--json``, ends with one object keyed by size.
 
     .venv/bin/python bench/console_tmux.py [--sizes 80x24,160x48] [--out DIR] [--json]
@@ -273,16 +273,17 @@ def run_size(width: int, height: int, out: Path) -> dict:
     return report
 
 
-def kill_session_time(width: int, height: int, folder: Path, limit_s: float = 20.0) -> float:
-    """Seconds from ``tmux kill-session`` to the last process of the stack gone (NaN: some
-    still ran after ``limit_s``; the session's close kills them)."""
+def kill_session(width: int, height: int, folder: Path, limit_s: float = 20.0
+                 ) -> tuple[float, list[int]]:
+    """``tmux kill-session`` on a running stack: (seconds until its last process was gone, NaN
+    if some still ran after ``limit_s``; the pids left then, which the session's close kills)."""
     with TmuxUp(folder, width, height) as t:
         t.wait_for(r"GCS OK", timeout=90)
         t.kill_session()
         start = time.monotonic()
         if wait_until(lambda: not t.pids(), limit_s, every=0.02):
-            return round(time.monotonic() - start, 2)
-        return math.nan
+            return round(time.monotonic() - start, 2), []
+        return math.nan, t.pids()
 
 
 def main() -> int:
@@ -296,8 +297,8 @@ def main() -> int:
     for size in args.sizes.split(","):
         w, h = map(int, size.split("x"))
         reports[size] = run_size(w, h, out)
-        took = kill_session_time(w, h, out / f"killed-{size}")
-        reports[size]["kill_session_s"] = took
+        took, left = kill_session(w, h, out / f"killed-{size}")
+        reports[size]["kill_session_s"], reports[size]["kill_session_left"] = took, left
         print(f"  tmux kill-session: no process left after {took:.2f} s", flush=True)
         print(reports[size]["mavhil_log"])
     if args.json:

@@ -11,7 +11,6 @@ process of the stack whatever happens."""
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess
@@ -42,7 +41,7 @@ def test_a_person_flies_a_session_in_tmux(tmp_path, size):
     assert got["param_echo"] == pytest.approx(0.58)
     assert got["target_altitude_m"] > 1.0 and 0 < got["battery_pct"] <= 100
     assert not got["plant_crash"]
-    assert math.isfinite(got["kill_session_s"])  # none left (a 20 s backstop)
+    assert got["kill_session_left"] == []  # the stack ended (the seconds are the bench's)
     assert got["mavhil_log_status"] == 0 and len(got["pngs"]) == 3
     for png in got["pngs"]:
         assert Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from conftest import write_campaign
+from conftest import HOVER, write_campaign
 from testbed.campaign.processes import dask_processes, executing
 from testbed.campaign.runner import run_campaign
 from testbed.campaign.spec import expand, load_campaign, sample
@@ -96,9 +96,14 @@ def _end(proc: subprocess.Popen) -> None:
 
 
 def test_ctrl_c_keeps_every_finished_flight_and_the_same_command_resumes(tmp_path):
-    # 20 s flights (0.5–1 s each in-process): 3 s ones were all done 2 s in on a quiet
-    # machine, before the Ctrl-C sent at the first one reached the campaign
-    path = write_campaign(tmp_path, duration=20.0)
+    # the heavy family flies 150 s (5–6 s each in-process): when the first flight
+    # finishes, three or four of them are left, so the Ctrl-C reaches a campaign that still
+    # has many seconds of flying to do however fast this machine is
+    path = write_campaign(tmp_path, duration=3.0)
+    (tmp_path / "long.toml").write_text(HOVER.format(duration=150.0))
+    path.write_text(path.read_text().replace(
+        'name = "heavy"\nscenario = "hover.toml"', 'name = "heavy"\nscenario = "long.toml"'))
+    assert "long.toml" in path.read_text()
     results = tmp_path / "results"
     args = (str(path), "--out", str(results), "--workers", "2")
     proc = _campaign_cli(*args)  # batches of 25 > 12 flights: nothing written before Ctrl-C
@@ -116,7 +121,7 @@ def test_ctrl_c_keeps_every_finished_flight_and_the_same_command_resumes(tmp_pat
     assert "interrupted; the same command resumes" in err
     done = int(err.split("flown now")[0].split()[-1])  # "N flown now (…)"
     recorded = ResultStore(results).read().num_rows
-    assert 1 <= recorded == done < 12
+    assert 1 <= recorded == done < 12, err
     again = _campaign_cli(*args)
     try:
         out, err = again.communicate(timeout=120)

@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from conftest import HOVER, write_campaign
+from conftest import write_campaign
 from testbed.campaign.processes import dask_processes, executing
 from testbed.campaign.runner import run_campaign
 from testbed.campaign.spec import expand, load_campaign, sample
@@ -83,8 +83,15 @@ def test_a_worker_killed_mid_flight_has_its_flight_flown_elsewhere(tmp_path):
     assert {r["worker"].split(":")[-1] for r in rows} - {str(p) for p in pids.values()} == set()
 
 
+# ``python -m testbed.cli`` with SIGINT at Python's default, as a Ctrl-C at a terminal finds
+# it: a test run started in the background by a shell (``pytest &``, CI scripts) has SIGINT
+# ignored, and an ignored signal stays ignored in every child it starts
+CLI_WITH_SIGINT = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)"
+                   "; from testbed import cli; sys.exit(cli.main())")
+
+
 def _campaign_cli(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "testbed.cli", "campaign", *args],
+    return subprocess.Popen([sys.executable, "-c", CLI_WITH_SIGINT, "campaign", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             stdin=subprocess.DEVNULL, start_new_session=True)
 
@@ -96,14 +103,9 @@ def _end(proc: subprocess.Popen) -> None:
 
 
 def test_ctrl_c_keeps_every_finished_flight_and_the_same_command_resumes(tmp_path):
-    # the heavy family flies 150 s (5–6 s each in-process): when the first flight
-    # finishes, three or four of them are left, so the Ctrl-C reaches a campaign that still
-    # has many seconds of flying to do however fast this machine is
-    path = write_campaign(tmp_path, duration=3.0)
-    (tmp_path / "long.toml").write_text(HOVER.format(duration=150.0))
-    path.write_text(path.read_text().replace(
-        'name = "heavy"\nscenario = "hover.toml"', 'name = "heavy"\nscenario = "long.toml"'))
-    assert "long.toml" in path.read_text()
+    # 20 s flights (0.5–1 s each in-process): 3 s ones were all done 2 s in on a quiet
+    # machine, before the Ctrl-C sent at the first one reached the campaign
+    path = write_campaign(tmp_path, duration=20.0)
     results = tmp_path / "results"
     args = (str(path), "--out", str(results), "--workers", "2")
     proc = _campaign_cli(*args)  # batches of 25 > 12 flights: nothing written before Ctrl-C

@@ -10,6 +10,7 @@ lines per frame instead of whole panels.
 from __future__ import annotations
 
 import math
+import operator
 from typing import Iterable
 
 from rich.cells import cell_len
@@ -714,10 +715,14 @@ _BRAILLE = ((0x01, 0x08), (0x02, 0x10), (0x04, 0x20), (0x40, 0x80))
 
 
 def braille_plot(series: Iterable[tuple[Iterable[tuple[float, float]], str]], t_end: float,
-                 window_s: float, width: int, height: int, lo: float, hi: float) -> list[Line]:
-    """Plot (t, value) series into ``width`` × ``height`` braille cells (2 × 4 dots each) over
-    ``[t_end − window_s, t_end]`` and ``[lo, hi]``; returns the rows. A cell takes the colour of
-    the first series that put a dot in it, so list the estimate first."""
+                 window_s: float, width: int, height: int, lo: float, hi: float,
+                 scale: float = 1.0) -> list[Line]:
+    """Plot (t, value × ``scale``) series, each in time order, into ``width`` × ``height``
+    braille cells (2 × 4 dots each) over ``[t_end − window_s, t_end]`` and ``[lo, hi]``;
+    returns the rows. Consecutive points in one pixel column are joined by a vertical run, so
+    a column shows the span from its lowest to its highest point: that span is what is found
+    per column (one pass over the points), then drawn. A cell takes the colour of the first
+    series that put a dot in it, so list the estimate first."""
     pw, ph = 2 * width, 4 * height
     bits = [0] * (width * height)
     colour: list[str | None] = [None] * (width * height)
@@ -725,23 +730,13 @@ def braille_plot(series: Iterable[tuple[Iterable[tuple[float, float]], str]], t_
     sx = (pw - 1) / window_s
     sy = (ph - 1) / (hi - lo) if hi > lo else 0.0
     for points, style in series:
-        prev = None
-        for t, v in points:
-            if t < t0:
-                continue
-            px = int((t - t0) * sx)
-            py = int((hi - min(max(v, lo), hi)) * sy)
-            if prev is not None and prev[0] == px:  # fill vertical runs within one column
-                a, b = sorted((prev[1], py))
-                ys = range(a, b + 1)
-            else:
-                ys = (py,)
-            for yy in ys:
-                c = (yy // 4) * width + px // 2
-                bits[c] |= _BRAILLE[yy % 4][px % 2]
+        for px, (a, b) in _column_spans(points, t0, sx, lo, hi, sy, scale).items():
+            half, cell = px % 2, px // 2
+            for yy in range(a, b + 1):
+                c = (yy // 4) * width + cell
+                bits[c] |= _BRAILLE[yy % 4][half]
                 if colour[c] is None:
                     colour[c] = style
-            prev = (px, py)
     lines = _Lines()
     add = lines.add
     for j in range(height):
@@ -751,6 +746,36 @@ def braille_plot(series: Iterable[tuple[Iterable[tuple[float, float]], str]], t_
         if j < height - 1:
             lines.newline()
     return lines.done()
+
+
+def _column_spans(points: Iterable[tuple[float, float]], t0: float, sx: float, lo: float,
+                  hi: float, sy: float, scale: float) -> dict[int, tuple[int, int]]:
+    """Pixel column → (top, bottom) pixel row of the points from ``t0`` on."""
+    cols: dict[int, tuple[int, int]] = {}
+    get = cols.get
+    for t, v in points:
+        if t < t0:
+            continue
+        px = int((t - t0) * sx)
+        v *= scale
+        py = int((hi - (lo if v < lo else hi if v > hi else v)) * sy)
+        span = get(px)
+        if span is None:
+            cols[px] = (py, py)
+        elif py < span[0]:
+            cols[px] = (py, span[1])
+        elif py > span[1]:
+            cols[px] = (span[0], py)
+    return cols
+
+
+_VALUE = operator.itemgetter(1)
+
+
+def _extremes(ring) -> tuple[float, float]:
+    """The least and the greatest value of a non-empty (t, value) ring."""
+    values = list(map(_VALUE, ring))
+    return min(values), max(values)
 
 
 class PlotPanel(ModelWidget):
@@ -774,27 +799,26 @@ class PlotPanel(ModelWidget):
                 ("roll", "roll", "roll_target", DEG, "°"),
                 ("pitch", "pitch", "pitch_target", DEG, "°"),
                 ("alt", "alt", "alt_target", 1.0, "m")):
-            e = [(t, v * scale) for t, v in m.plots[est]]
-            g = [(t, v * scale) for t, v in m.plots[tgt]]
-            vals = [v for _, v in e] + [v for _, v in g]
+            e, g = m.plots[est], m.plots[tgt]
+            values = [v for ring in (e, g) if ring for v in _extremes(ring)]
             if unit == "°":
-                span = max(10.0, max((abs(v) for v in vals), default=0.0) * 1.2)
+                span = max(10.0, max(map(abs, values), default=0.0) * scale * 1.2)
                 lo, hi = -span, span
             else:
-                lo = min(vals, default=0.0)
-                hi = max(vals, default=1.0)
+                lo = min(values, default=0.0) * scale
+                hi = max(values, default=1.0) * scale
                 pad = max((hi - lo) * 0.1, 0.5)
                 lo, hi = lo - pad, hi + pad
-            cur = e[-1][1] if e else None
+            cur = e[-1][1] * scale if e else None
             head = _Lines()
             head.add(f"{name:<5}", "bold")
             head.add(f" {_fmt(cur, '+.1f')}{unit}", "#00d7ff")
             if g:
-                head.add(f"  tgt {g[-1][1]:+.1f}{unit}", "#ffd000")
+                head.add(f"  tgt {g[-1][1] * scale:+.1f}{unit}", "#ffd000")
             head.add(f"   [{lo:+.0f} … {hi:+.0f}]", "dim")
             out.extend(head.done())
             out.extend(braille_plot([(e, "#00d7ff"), (g, "#ffd000")], t_end, self.window_s, w,
-                                    rows, lo, hi))
+                                    rows, lo, hi, scale))
         return out
 
 

@@ -90,6 +90,7 @@ def run_child(port: int, seconds: float, result: str) -> None:
 
     worker = LinkWorker(f"udpout:127.0.0.1:{port}")
     marks: dict[str, tuple] = {}
+    tick_times: list[float] = []  # of the ticks inside the measured window
 
     class BenchApp(GcsApp):
         CSS_PATH = os.path.join(os.path.dirname(sys.modules[GcsApp.__module__].__file__),
@@ -98,6 +99,11 @@ def run_child(port: int, seconds: float, result: str) -> None:
         def on_mount(self) -> None:  # Textual also runs GcsApp.on_mount
             self.set_timer(0.5, lambda: self._mark("start"))
             self.set_timer(0.5 + seconds, self._finish)
+
+        def tick(self) -> None:
+            if "start" in marks and "end" not in marks:
+                tick_times.append(time.monotonic())
+            super().tick()
 
         def _mark(self, name: str) -> None:
             marks[name] = (time.monotonic(), time.process_time(), self.ticks, self.redraws,
@@ -112,12 +118,15 @@ def run_child(port: int, seconds: float, result: str) -> None:
     app = BenchApp(worker=worker)
     app.attitude_every = ATTITUDE_EVERY
     app.run()
-    (w0, c0, t0, r0, l0, k0, m0), (w1, c1, t1, r1, l1, k1, m1) = marks["start"], marks["end"]
+    (w0, c0, _, r0, l0, k0, m0), (w1, c1, _, r1, l1, k1, m1) = marks["start"], marks["end"]
     wall = w1 - w0
     with open(result, "w") as f:
         json.dump({"cpu_pct": round(100 * (c1 - c0) / wall, 1),
                    "link_cpu_pct": round(100 * (k1 - k0) / wall, 1),
-                   "refresh_hz": round((t1 - t0) / wall, 1),
+                   # intervals between the window's first and last tick: the timer's own rate,
+                   # not ±1 tick at the window's edges
+                   "refresh_hz": round((len(tick_times) - 1)
+                                       / (tick_times[-1] - tick_times[0]), 1),
                    "redraw_hz": round((r1 - r0) / wall, 1),
                    "rows_per_s": round((l1 - l0) / wall, 1),
                    "received": getattr(app.telemetry, "received", None),

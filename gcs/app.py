@@ -2,7 +2,7 @@
 
 The app holds the models (``TelemetryModel``, ``PilotInput``, optional ``PilotBoard``), the
 parameter metadata and ``ParamSync`` (gcs/params.py) and the ``LinkWorker``; a refresh timer
-(``refresh_hz``, 25 Hz) drains the worker's inbox into the models, follows the vehicle's state
+(``refresh_hz``, 20 Hz) drains the worker's inbox into the models, follows the vehicle's state
 with the pilot's z axis (gcs/pilot.py: a throttle in ATTITUDE, a spring-centred climb stick
 otherwise), asks for parameters still missing, steps the pilot input, hands the MANUAL_CONTROL
 command to the worker, and redraws only the widgets whose data changed. Widgets never see
@@ -280,7 +280,11 @@ class GcsApp(App):
     telemetry, pilot : the models (fresh ones by default).
     clock : the clock in s shared with the worker's receive stamps (injectable for tests).
     board : a ``PilotBoard``; when given, its tilt is the command.
-    refresh_hz : refresh tick rate (≥ 20 Hz).
+    refresh_hz : refresh tick rate (≥ 20 Hz). 20 Hz by default: a refresh that changes
+        anything costs Textual 2–3 ms of compositing (every widget over the bounding box of
+        what changed, containers and the screen included), so 25 Hz took a quarter more CPU
+        (bench/console.py: 17–19 % of a core against 13–14 %) for a horizon no pilot sees
+        move more smoothly. The stick stream to the vehicle is the worker's own 40 Hz.
     param_meta : parameter metadata by name (gcs/params.py), e.g. ``load_meta(path)``.
     param_file : where the parameter screen saves and loads by default.
     """
@@ -299,7 +303,7 @@ class GcsApp(App):
 
     def __init__(self, worker: Any = None, telemetry: TelemetryModel | None = None,
                  pilot: PilotInput | None = None, clock: Callable[[], float] = time.monotonic,
-                 board: PilotBoard | None = None, refresh_hz: float = 25.0,
+                 board: PilotBoard | None = None, refresh_hz: float = 20.0,
                  takeoff_altitude_m: float = 1.5,
                  param_meta: Mapping[str, ParamMeta] | None = None,
                  param_file: str | Path = "mavhil-params.toml"):

@@ -585,6 +585,11 @@ class TiltPad(LineWidget):
 
 
 # ---------------------------------------------------------------------- motors, link
+# The lower row's panels (link, plots) redraw on the same ticks, every 5th (4 Hz at 20 Hz):
+# Textual recomposes every widget over the bounding box of what changed in a refresh, so the
+# lower row repaints 4 times a second instead of at each panel's own ticks.
+SLOW_EVERY, SLOW_PHASE = 5, 2
+
 class MotorBars(ModelWidget):
     """Motor outputs 0..1 as bars (tilt servos −1..1 after the rotors on a tri-rotor)."""
 
@@ -634,7 +639,7 @@ class LinkPanel(ModelWidget):
     not a report arrived."""
 
     sections = ("link", "values", "radio")
-    every, phase = 5, 0  # its figures are window averages: 5 Hz is plenty
+    every, phase = SLOW_EVERY, SLOW_PHASE  # its figures are window averages: 4 Hz is plenty
 
     def __init__(self, model: TelemetryModel, clock, **kw):
         super().__init__(model, **kw)
@@ -783,7 +788,7 @@ class PlotPanel(ModelWidget):
     redrawn at a few Hz (``every``): a pixel column is 0.18 s of a 20 s window."""
 
     sections = ("plots",)
-    every, phase = 6, 2
+    every, phase = SLOW_EVERY, SLOW_PHASE
 
     def __init__(self, model: TelemetryModel, window_s: float = 20.0, **kw):
         super().__init__(model, **kw)

@@ -26,6 +26,8 @@ inside the flight stack) is taken out of the caller's. The stages:
 - flight stack: ``FlightStack.step`` / ``TriRotorStack.step`` (the glue);
 - GCS side: the companion's ground-station side (telemetry streams, commands);
 - testbed: the scripted ground station and the flight log (not part of a real flight);
+- garbage collector: CPython's cyclic collections (``gc.callbacks``), taken out of the stage
+  whose allocation set them off (mavhil/heap.py keeps the start-up heap out of them);
 - other: what no wrapped call covers.
 
 The flight is flown ``--repeat`` times instrumented and each stage's figure is its least
@@ -41,6 +43,7 @@ per frame, ``share`` of the instrumented frame (the stages' sum).
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 import time
@@ -106,7 +109,7 @@ WIRE_ENCODERS = ("highres_imu", "attitude_quaternion", "distance_sensor", "gps_r
                  "manual_control")
 ORDER = ["plant physics", "plant sensors", "plant endpoint", "radio", "encode", "decode",
          "link", "node", "estimator", "delay compensation", "law", "allocation",
-         "flight stack", "GCS side", "testbed", "other"]
+         "flight stack", "GCS side", "testbed", "garbage collector", "other"]
 
 
 class StageClock:
@@ -142,6 +145,17 @@ class StageClock:
 
         timed.__wrapped__ = fn
         return timed
+
+    def collector(self, phase: str, info: dict) -> None:
+        """A ``gc.callbacks`` entry: a collection is a stage of its own."""
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        stage = self.stack[-1] if self.stack else "other"
+        self.seconds["garbage collector" if phase == "stop" else stage] += now - self.mark
+        if phase == "start":
+            self.calls["garbage collector"] += 1
+        self.mark = now
 
 
 def _resolve(target: str):
@@ -225,6 +239,7 @@ def instrumented_flight(sc, clock: StageClock, plain) -> tuple[dict, dict]:
     clock.seconds.clear()
     clock.calls.clear()
     undo = instrument(clock)
+    gc.callbacks.append(clock.collector)
     try:
         clock.enabled = True
         started = time.perf_counter()
@@ -232,6 +247,7 @@ def instrumented_flight(sc, clock: StageClock, plain) -> tuple[dict, dict]:
         wall = time.perf_counter() - started
         clock.enabled = False
     finally:
+        gc.callbacks.remove(clock.collector)
         for owner, name, original in reversed(undo):
             setattr(owner, name, original)
     if result.log.q_wb != plain.log.q_wb:

@@ -53,6 +53,7 @@ from mavhil import wire
 from mavhil.airframe import G as GRAVITY
 from mavhil.contract import AUTOPILOT_COMPID, LOOP_MS, MODE_NUMBERINGS, UNSIGNED, VEHICLE_SYSID
 from mavhil.geometry import tilt_between
+from mavhil.heap import frozen_heap
 from mavhil.link import Link, Rejections
 from mavhil.link.wait import wait_readable
 from mavhil.measurements import BaroSample, BatterySample, GpsSample, RangeSample, SensorFrame
@@ -184,8 +185,9 @@ class CompanionNode:
 
     def run(self, duration_s: float | None = None) -> NodeStats:
         end = None if duration_s is None else self.wall() + duration_s
-        while end is None or self.wall() < end:
-            self.poll(0.05)
+        with frozen_heap():  # mavhil/heap.py: no full collection of the start-up heap mid-frame
+            while end is None or self.wall() < end:
+                self.poll(0.05)
         return self.stats
 
     def poll(self, timeout: float, also: tuple[int, ...] = ()) -> list[int]:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from mavhil import wire
+from mavhil.heap import frozen_heap
 from mavhil.link import Codec, Link
 from mavhil.link.wait import wait_readable
 from mavhil.window import window
@@ -86,10 +87,11 @@ class SitlServer:
     def run(self) -> ServerStats:
         start = time.monotonic()
         try:
-            if self.clock == "lockstep":
-                self._run_lockstep()
-            else:
-                self._run_realtime()
+            with frozen_heap():  # mavhil/heap.py: no full collection of the start-up heap
+                if self.clock == "lockstep":
+                    self._run_lockstep()
+                else:
+                    self._run_realtime()
         finally:
             self.stats.wall_s = time.monotonic() - start
         return self.stats

@@ -58,6 +58,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from companion.assembly import CompanionSpec, build_node
+from mavhil.heap import frozen_heap
 from mavhil.link import open_link
 from sitl.server import SitlServer
 
@@ -149,7 +150,9 @@ def _child_main(spec: ChildSpec, control, reports, driven: bool, parent_ends=())
                           wall=(lambda: clock[0]) if driven else time.monotonic)
         _send_json(out, {"vehicle": vehicle.local_address[1], "gcs": gcs.local_address[1]})
         serve = _serve_steps if driven else _serve_freely
-        if serve(node, clock, control.fileno(), out):
+        with frozen_heap():  # mavhil/heap.py, as CompanionNode.run
+            served = serve(node, clock, control.fileno(), out)
+        if served:
             _send_json(out, {"compute_us": list(node.stats.compute_us),
                              "answer_us": list(node.stats.answer_us),
                              "setpoints": node.stats.setpoints})

@@ -324,6 +324,7 @@ def _mahalanobis(y: list, S: list) -> float:
 #: 1σ of each quaternion component after a re-alignment on a velocity match (≈ 2.3°: one
 #: match's error in a hard manoeuvre, GPS 0.05 m/s, 5 Hz)
 _REALIGNED_ATT = 0.02
+GPS_ACCEL_HOLD_S = 1.0  # s: how long a GPS acceleration counts after its fix
 
 
 @dataclass(frozen=True)
@@ -488,7 +489,7 @@ class AttitudeEkf:
         z = np.array([f_b[0] / fn, f_b[1] / fn, f_b[2] / fn])
         sigma = c.accel_noise / g
         if c.accel_model == "multirotor":
-            sigma += c.accel_norm_inflation * (abs(fn - g) + self._a_gps) / g
+            sigma += c.accel_norm_inflation * (abs(fn - g) + self._gps_accel()) / g
             if self._t <= self._gps_until:
                 # a multirotor's accelerometer reads "level" whenever it accelerates: with GPS
                 # velocity matching available it only steadies the tilt
@@ -676,6 +677,13 @@ class AttitudeEkf:
                 self._gps_acceleration(frame.gps)
                 self._velocity_match(frame.gps, imu.mag_b)
         return self.estimate()
+
+    def _gps_accel(self) -> float:
+        """``_a_gps`` while the fix it came from is at most ``GPS_ACCEL_HOLD_S`` old: after a
+        GPS loss the last value says nothing of the acceleration now."""
+        prev = self._gps_prev
+        return self._a_gps if prev is not None and self._t - prev[0] <= GPS_ACCEL_HOLD_S \
+            else 0.0
 
     def _gps_acceleration(self, gps) -> None:
         """``_a_gps``: |Δv_h| / Δt between this GPS velocity and the last (0 without a fix,

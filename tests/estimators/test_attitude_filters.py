@@ -191,3 +191,28 @@ def test_attitude_ekf_does_not_depend_on_the_sign_of_its_quaternion():
         sign = 1.0 if ea.q_wb[0] * eb.q_wb[0] + ea.q_wb[1] * eb.q_wb[1] >= 0 else -1.0
         np.testing.assert_allclose(ea.q_wb, [sign * c for c in eb.q_wb], atol=1e-9)
         np.testing.assert_allclose(ea.gyro_bias_b, eb.gyro_bias_b, atol=1e-9)
+
+
+def test_a_gps_acceleration_stops_counting_a_second_after_its_fix():
+    """The accelerometer's σ is inflated by the horizontal acceleration between the last two
+    GPS velocities; after a GPS loss that old acceleration must not keep inflating it."""
+    from mavhil.measurements import GpsSample
+
+    ekf = AttitudeEkf(AttitudeEkfConfig())
+    hover = ImuSample(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, -9.81), (0.2, 0.0, 0.4))
+
+    def sigma() -> float:  # the accelerometer block's 1σ (unit-vector units)
+        return math.sqrt(ekf._accel_block(hover.accel_b)[0][3][0, 0])
+
+    calm = sigma()
+    t = 0.0
+    for k in range(100):  # 2 s level, GPS at 5 Hz accelerating at 2 m/s² northwards
+        t = 0.02 * (k + 1)
+        gps = GpsSample(t, (0.0, 0.0, 0.0), (2.0 * t, 0.0, 0.0), True) if k % 10 == 9 else None
+        ekf.update(SensorFrame(t, dataclasses.replace(hover, t=t), gps=gps), 0.02)
+    inflated = sigma()
+    assert inflated > 1.5 * calm
+    for k in range(100):  # the GPS is lost: 2 s more of IMU only
+        t += 0.02
+        ekf.update(SensorFrame(t, dataclasses.replace(hover, t=t)), 0.02)
+    assert sigma() == pytest.approx(calm)

@@ -77,6 +77,9 @@ SPIN_UP_LIFT, SPIN_UP_CLIMB = 0.3, 0.5
 #: m, |altitude| at arming under which a vehicle with stopped rotors is on the ground (the
 #: estimate is relative to the start; ``landed``'s 0.15 m is inside the barometer's wander)
 ARM_GROUND_BAND = 0.5
+#: fraction of the hover thrust under which the commanded collective says the ground carries
+#: the vehicle (``landed`` when the altitude's zero is not known to be the ground)
+LANDED_THRUST = 0.5
 
 
 @dataclass(frozen=True)
@@ -241,6 +244,10 @@ class FlightStack:
         self._spin_up_alt = 0.0  # m, the estimate's altitude when it began
         self._spin_up_probe = False  # no ESC report known at arming: the first one decides
         self._rpm_seen: tuple | None = None  # rad/s, the last ESC report (any mode)
+        # the altitude estimate's zero is where the flight began: the ground, unless it began
+        # in the air (armed with the rotors turning: an airborne start, a restart in flight)
+        self._ground_zero = True
+        self._thrust = 0.0  # N, the collective commanded last frame (0 disarmed)
         # s, the loop latency (sample → command applied) the node sets from
         # companion/latency.py (LAT_FIXED, the vehicle's loop_ms, or measured over the link) or
         # a test sets; until it is first set the motor model's timing is unknown and the motor
@@ -324,6 +331,7 @@ class FlightStack:
         self._last_t, self._last_saturated = frame.t, False
         if mode == Mode.DISARMED:
             self._last_commands = (0.0,) * self.airframe.n_rotors
+            self._thrust = 0.0
             return FrameOutput(self._last_commands, Wrench(), AttitudeSetpoint(est.q_wb), est,
                                False)
         ctl_est = est
@@ -345,6 +353,7 @@ class FlightStack:
             if (frame.t <= self._spin_up_t + self._latency + 2.0 * dt
                     and max(frame.rotor_speeds) > 0.5 * self._omega_hover):
                 self._spin_up_t = None
+                self._ground_zero = False
         if self._spin_up_t is not None:
             if (self.gains_est.ready or frame.t - self._spin_up_t > c.spin_up_max
                     or self._lifted(est)):
@@ -366,6 +375,7 @@ class FlightStack:
         self.delay.record(frame.t, (out.achieved.mx, out.achieved.my, out.achieved.mz))
         self.vertical.record(frame.t, out.achieved.thrust)
         self._last_commands, self._last_saturated = commands, out.saturated
+        self._thrust = wrench.thrust
         return FrameOutput(commands, wrench, target, est, out.saturated)
 
     def finish(self) -> None:
@@ -405,6 +415,7 @@ class FlightStack:
                                and not self.gains_est.ready else None)
             self._spin_up_alt = est.altitude if grounded else 0.0
             self._spin_up_probe = rpm is None
+            self._ground_zero = grounded and not turning
         took_off = self._mode == Mode.TAKEOFF
         self._mode = mode
         self._hold_alt = est.altitude if est.altitude is not None else 0.0
@@ -483,5 +494,12 @@ class FlightStack:
             (climb is not None and climb > SPIN_UP_CLIMB)
 
     def landed(self, est: Estimate) -> bool:
+        """On the ground: the altitude at most 0.15 m above its zero and not climbing or
+        sinking faster than 0.3 m/s. The zero is where the flight began; when that was in the
+        air (``_ground_zero`` false) the vehicle hovers there, so the commanded collective must
+        also be under LANDED_THRUST of the hover thrust: the ground, not the rotors, carries
+        it (as PX4's land detector's low-thrust condition)."""
         alt, climb = est.altitude, est.climb_rate
-        return alt is not None and alt < 0.15 and (climb is None or abs(climb) < 0.3)
+        if alt is None or alt >= 0.15 or (climb is not None and abs(climb) >= 0.3):
+            return False
+        return self._ground_zero or self._thrust < LANDED_THRUST * self.airframe.mass * G

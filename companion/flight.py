@@ -244,8 +244,8 @@ class FlightStack:
         self._spin_up_alt = 0.0  # m, the estimate's altitude when it began
         self._spin_up_probe = False  # no ESC report known at arming: the first one decides
         self._rpm_seen: tuple | None = None  # rad/s, the last ESC report (any mode)
-        # the altitude estimate's zero is where the flight began: the ground, unless it began
-        # in the air (armed with the rotors turning: an airborne start, a restart in flight)
+        # the altitude estimate's zero is where the flight began: the ground, when it began
+        # with the rotors stopped (not an airborne start, not a restart in flight)
         self._ground_zero = True
         self._thrust = 0.0  # N, the collective commanded last frame (0 disarmed)
         # s, the loop latency (sample → command applied) the node sets from
@@ -354,6 +354,8 @@ class FlightStack:
                     and max(frame.rotor_speeds) > 0.5 * self._omega_hover):
                 self._spin_up_t = None
                 self._ground_zero = False
+            else:  # stopped on the ground, as the altitude said at arming
+                self._ground_zero = True
         if self._spin_up_t is not None:
             if (self.gains_est.ready or frame.t - self._spin_up_t > c.spin_up_max
                     or self._lifted(est)):
@@ -415,7 +417,9 @@ class FlightStack:
                                and not self.gains_est.ready else None)
             self._spin_up_alt = est.altitude if grounded else 0.0
             self._spin_up_probe = rpm is None
-            self._ground_zero = grounded and not turning
+            # no ESC report known: the first one may tell (the spin-up probe, in step);
+            # without any, landed takes the thrust's word too
+            self._ground_zero = grounded and rpm is not None and not turning
         took_off = self._mode == Mode.TAKEOFF
         self._mode = mode
         self._hold_alt = est.altitude if est.altitude is not None else 0.0

@@ -590,6 +590,7 @@ class TiltPad(LineWidget):
 # lower row repaints 4 times a second instead of at each panel's own ticks.
 SLOW_EVERY, SLOW_PHASE = 5, 2
 
+
 class MotorBars(ModelWidget):
     """Motor outputs 0..1 as bars (tilt servos −1..1 after the rotors on a tri-rotor)."""
 

@@ -9,22 +9,9 @@ from pathlib import Path
 import pytest
 
 import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
+from scenario_text import airborne
 
-HOVER = """
-name = "hover"
-duration_s = {duration}
-seed = 1
-[vehicle]
-airframe = "quad-1250"
-[companion]
-estimator = "complementary"
-controller = "quaternion"
-[link]
-latency_ms = 20.0
-[initial]
-position = [0, 0, -5]
-mode = "ALT_HOLD"
-pilot = [0, 0, 0.5, 0]
+HOVER_EXTRA = """
 [[timeline]]
 t = 0.2
 action = "pilot"
@@ -37,6 +24,12 @@ equals = false
 metric = "tilt.tilt.rise_time_s"
 max = 0.5
 """
+
+
+def hover(duration: float) -> str:
+    """The campaigns' base flight: a hover at 5 m with a tilt step at 0.2 s."""
+    return airborne(name="hover", duration=duration, estimator="complementary",
+                    controller="quaternion", pilot=(0, 0, 0.5, 0), extra=HOVER_EXTRA)
 
 CAMPAIGN = """
 name = "small"
@@ -62,7 +55,7 @@ def write_campaign(folder: Path, *, duration: float = 0.8, seeds: int = 2,
     """The small campaign (2 controllers × 2 latencies × 2 seeds of ``hover``, and 2 × 2 × 1
     of ``heavy`` with a drawn mass error: 12 flights) in ``folder``, ``criteria`` added to
     the hover's; returns its path."""
-    (folder / "hover.toml").write_text(HOVER.format(duration=duration) + criteria)
+    (folder / "hover.toml").write_text(hover(duration) + criteria)
     path = folder / "small.toml"
     path.write_text(CAMPAIGN.format(seeds=seeds, latency=latency) + extra)
     return path

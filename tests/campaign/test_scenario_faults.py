@@ -12,30 +12,15 @@ import pytest
 import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
 from mavhil.airframe import load_airframe
 from mavhil.errors import ConfigError
+from scenario_text import airborne
 from testbed.run import run_scenario
 from testbed.scenario import parse_scenario, upset_torque
 from testbed.score import score
 
-HOVER = """
-duration_s = {duration}
-seed = 1
-[vehicle]
-airframe = "{airframe}"
-{vehicle}
-[companion]
-estimator = "truth"
-[initial]
-position = [0, 0, -10]
-mode = "ALT_HOLD"
-pilot = [0, 0, 0.5, 0]
-[link]
-latency_ms = 20.0
-{extra}
-"""
-
 
 def _scenario(duration=1.0, airframe="quad-1250", vehicle="", extra=""):
-    text = HOVER.format(duration=duration, airframe=airframe, vehicle=vehicle, extra=extra)
+    text = airborne(duration=duration, airframe=airframe, vehicle=vehicle, estimator="truth",
+                    altitude=10.0, pilot=(0, 0, 0.5, 0), extra=extra)
     return parse_scenario(tomllib.loads(text), "faults.toml")
 
 

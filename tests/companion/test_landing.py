@@ -17,29 +17,14 @@ import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
 from companion.assembly import CompanionSpec, build_stack
 from companion.estimate import Estimate
 from mavhil.airframe import G
+from scenario_text import airborne
 from testbed.run import run_scenario
 from testbed.scenario import parse_scenario
 
-AIRBORNE = """
-name = "airborne-start"
-duration_s = {duration}
-seed = 1
-[vehicle]
-airframe = "quad-1250"
-[companion]
-estimator = "{estimator}"
-controller = "quaternion"
-[link]
-latency_ms = 20.0
-[initial]
-position = [0, 0, -5]
-mode = "ALT_HOLD"
-{timeline}
-"""
-
 
 def fly(timeline: str, duration: float = 20.0, estimator: str = "ekf"):
-    text = AIRBORNE.format(duration=duration, estimator=estimator, timeline=timeline)
+    text = airborne(name="airborne-start", duration=duration, estimator=estimator,
+                    controller="quaternion", extra=timeline)
     return run_scenario(parse_scenario(tomllib.loads(text), "airborne.toml"), in_process=True)
 
 

@@ -8,22 +8,9 @@ import tomllib
 import pytest
 
 import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
+from scenario_text import airborne
 from testbed import run as flights_run
 from testbed.scenario import parse_scenario
-
-HOVER = """
-duration_s = {duration}
-seed = {seed}
-[vehicle]
-airframe = "quad-offboard"
-on_command_loss = "{on_command_loss}"
-[initial]
-position = [0, 0, -{altitude}]
-mode = "{mode}"
-pilot = [0, 0, 0.5, 0]
-[link]
-{link}
-"""
 
 
 def make_hover(duration: float = 2.0, *, seed: int = 1, altitude: float = 10.0, link: str = "",
@@ -31,8 +18,9 @@ def make_hover(duration: float = 2.0, *, seed: int = 1, altitude: float = 10.0, 
     """An airborne hover (quad-offboard, complementary filter, quaternion PD) from ``altitude``
     m in ``mode``, the stick centred; ``link`` is the body of the scenario's [link] table;
     ``on_command_loss`` what the plant does with no setpoint (land | cut)."""
-    text = HOVER.format(duration=duration, seed=seed, altitude=altitude, link=link,
-                        mode=mode, on_command_loss=on_command_loss) + extra
+    text = airborne(duration=duration, seed=seed, airframe="quad-offboard",
+                    vehicle=f'on_command_loss = "{on_command_loss}"', link=link,
+                    altitude=altitude, mode=mode, pilot=(0, 0, 0.5, 0), extra=extra)
     return parse_scenario(tomllib.loads(text), "tests/latency/hover.toml", "hover")
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import mavhil  # noqa: F401  (MAVLINK20=1 before pymavlink)
+from scenario_text import airborne
 from testbed.run import run_scenario
 from testbed.scenario import parse_scenario, scenario_path
 from testbed.score import score
@@ -122,19 +123,6 @@ def test_a_pi4_start_on_the_companions_own_estimate_settles_within_4_s(airframe,
 
 
 UPSET = """
-duration_s = 7.0
-seed = {seed}
-[vehicle]
-airframe = "quad-650"
-[companion]
-estimator = "{estimator}"
-controller = "quaternion"
-[link]
-latency_ms = 20.0
-[initial]
-position = [0.0, 0.0, -10.0]
-mode = "ALT_HOLD"
-pilot = [0.0, 0.0, 0.5, 0.0]
 [[disturbance]]                # 0.15 s of 0.085 N·m about (1, 1, 0): a 55–60° upset
 start = 2.0
 duration = 0.15
@@ -158,7 +146,9 @@ def test_a_real_upset_recovers_on_the_companions_own_estimate(estimator, seed):
     state (1.5 s) and on the complementary filter (1.4 s on seeds 1–5). The EKF still holds
     1–2° of tilt error in hover, at the edge of the band: seeds 1 and 5 settle in 4.3 and
     3.8 s."""
-    rep = fly(UPSET.format(estimator=estimator, seed=seed))
+    rep = fly(airborne(duration=7.0, seed=seed, airframe="quad-650", estimator=estimator,
+                       controller="quaternion", altitude=10.0, pilot=(0, 0, 0.5, 0),
+                       extra=UPSET))
     up = rep["segments"]["upset"]["tilt"]
     assert up["max_deg"] > 45.0  # the upset did happen
     assert up["settling_time_s"] <= 4.0 and up["steady_state_deg"] < 2.0

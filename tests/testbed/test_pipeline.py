@@ -5,22 +5,13 @@ from __future__ import annotations
 
 import tomllib
 
+from scenario_text import airborne
 from testbed import run as run_mod
 from testbed.pipeline import Gate, PipelinedServer
 from testbed.run import run_scenario
 from testbed.scenario import parse_scenario
 
-HOVER = """
-duration_s = 1.2
-seed = 3
-[vehicle]
-airframe = "quad-1250"
-[link]
-{link}
-[initial]
-position = [0, 0, -2]
-mode = "ALT_HOLD"
-pilot = [0, 0, 0.5, 0]
+TILT = """
 [[timeline]]
 t = 0.5
 action = "pilot"
@@ -29,7 +20,9 @@ x = 0.3
 
 
 def hover(link: str):
-    return parse_scenario(tomllib.loads(HOVER.format(link=link)), "hover.toml")
+    text = airborne(duration=1.2, seed=3, link=link, altitude=2.0, pilot=(0, 0, 0.5, 0),
+                    extra=TILT)
+    return parse_scenario(tomllib.loads(text), "hover.toml")
 
 
 class FakeTransport:

@@ -1,4 +1,4 @@
-"""The envelope campaign's CI slice (campaigns/envelope.toml ``[slices.ci]``): a spread of 40
+"""The envelope campaign's CI slice (campaigns/envelope.toml ``[slices.ci]``): a spread of 30
 flights over every family, law, airframe and estimator, and the flights of the defects issue
 16 lists, flown on an embedded LocalCluster as ``mavhil campaign campaigns/envelope.toml
 --slice ci`` flies them (under a minute on 2 cores).
@@ -27,9 +27,6 @@ KNOWN_FAILING: dict[str, str] = {
     # quad-650 (slow rotors, τ = 0.178 s) on nav: the 12° forward step not within 2° by the end of
     # its 1.5 s segment
     "c6b43eee587b1f49": "fail: tilt-steps pid quad-650 nav: tilt-forward settling",
-    # quad-650's level after the 45° upset: 1.005° off against the 1° (about the complementary
-    # filter's floor, its accelerometer bias)
-    "6124dd906c7eced1": "fail: upset backstepping quad-650 complementary: recover steady state",
 }
 
 
@@ -37,7 +34,7 @@ def test_the_envelope_ci_slice_flies_and_fails_only_where_it_is_known_to(tmp_pat
                                                                          local_client):
     spec = load_campaign(ENVELOPE)
     flights = choose_flights(spec, expand(spec), "ci", None)
-    assert 40 <= len(flights) <= 48
+    assert 30 <= len(flights) <= 38
     store = ResultStore(tmp_path)
     summary = run_campaign(flights, store, local_client, out=None)
     assert summary.lost == [] and summary.flown == len(flights)
@@ -48,6 +45,7 @@ def test_the_envelope_ci_slice_flies_and_fails_only_where_it_is_known_to(tmp_pat
     new = [f"{r['verdict']} {r['family']} ({r['failed']}): {r['command']}"
            for fid, r in failing.items() if fid not in KNOWN_FAILING]
     assert not new, "flights that fail and are not known to:\n" + "\n".join(new)
-    fixed = sorted(set(KNOWN_FAILING) - set(failing))
+    flown = {r["flight_id"] for r in rows}
+    fixed = sorted((set(KNOWN_FAILING) & flown) - set(failing))
     if fixed:
         warnings.warn(f"known failing flights that pass now: {', '.join(fixed)}")

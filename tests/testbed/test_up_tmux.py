@@ -1,12 +1,16 @@
 """Issue 15's acceptance, as a person at the terminal: bench/console_tmux.py's scripted person
-at ``mavhil up`` in tmux (tests/helpers/tmux_pilot.py), at 80 × 24 and 160 × 48, in real time
-(about a minute each). It opens and closes the parameter screen 5 times, pastes 0.58 into the
-tilt gain and reads it back from the vehicle, presses SPACE inside the parameter editor's field
-while armed and sees the vehicle disarm, flies take-off → climb → ATTITUDE → ALT_HOLD → land
-with no crash, reads the target altitude and the battery % on screen; then ``mavhil log`` on
-the session's three tlogs gives a summary and a PNG each; a second session closed with
-``tmux kill-session`` leaves no process (the 2 s is the bench's figure). The script kills its tmux and every
-process of the stack whatever happens."""
+at ``mavhil up`` in tmux (tests/helpers/tmux_pilot.py), in real time (about 35 s a size). It
+opens and closes the parameter screen 5 times, pastes 0.58 into the tilt gain and reads it back
+from the vehicle, presses SPACE inside the parameter editor's field while armed and sees the
+vehicle disarm, flies take-off → climb → ATTITUDE → ALT_HOLD → land with no crash, reads the
+target altitude and the battery % on screen; then ``mavhil log`` on the session's three tlogs
+gives a summary and a PNG each; a second session closed with ``tmux kill-session`` leaves no
+process (the 2 s is the bench's figure). The script kills its tmux and every process of the
+stack whatever happens.
+
+The suite flies 80 × 24, the size that cuts things off; ``MAVHIL_TMUX_SIZES=80x24,160x48``
+flies more (160 × 48's layout is a snapshot test, and ``python bench/console_tmux.py --sizes
+80x24,160x48`` flies both)."""
 
 from __future__ import annotations
 
@@ -24,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.skipif(not have_tmux(), reason="tmux is not installed")
-@pytest.mark.parametrize("size", ["80x24", "160x48"])
+@pytest.mark.parametrize("size", os.environ.get("MAVHIL_TMUX_SIZES", "80x24").split(","))
 def test_a_person_flies_a_session_in_tmux(tmp_path, size):
     try:
         r = subprocess.run([sys.executable, str(ROOT / "bench" / "console_tmux.py"), "--sizes",

@@ -13,7 +13,8 @@ overrides (``companion.controller``, ``companion.params.NAME``, ``vehicle.mass_s
 use of its limit, ``u = value / max`` (or ``min / value`` for a lower limit; for an
 ``equals`` criterion 0 when it holds), with ``u`` capped at :data:`CAP` (a settling time
 never reached counts as the cap), plus :data:`FAIL_PENALTY` for every criterion the flight
-fails; the cost of the gains is the mean over the flights. So gains that pass everywhere cost
+fails, and for the checks a campaign row adds when they fail (the take-off, the verdict
+rule's ``verdict.unstable``: testbed/campaign/fly.py); the cost of the gains is the mean over the flights. So gains that pass everywhere cost
 less than 1 + 0 penalties, and among those the ones with more margin cost less.
 
 **The search** is ``scipy.optimize.minimize`` (Nelder–Mead by default) over the logarithm of
@@ -118,10 +119,10 @@ def flight_cost(row: dict, criteria) -> float:
     by_metric = {c.metric: c for c in criteria}
     uses, failed = [], 0
     for ch in checks:
-        crit = by_metric[ch["metric"]]
-        value = ch["value"]
-        uses.append(_use({"criterion": crit, "value": value, "passed": ch["passed"]}))
         failed += not ch["passed"]
+        crit = by_metric.get(ch["metric"])
+        if crit is not None:  # not the take-off's or the verdict rule's (pass or fail only)
+            uses.append(_use({"criterion": crit, "value": ch["value"], "passed": ch["passed"]}))
     return (sum(uses) / len(uses) if uses else 0.0) + FAIL_PENALTY * failed
 
 

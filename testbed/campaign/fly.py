@@ -14,14 +14,17 @@ again alone; every scored metric (testbed/score.py) in a column named as a crite
 (``flight.crashed``, ``recover.tilt.settling_time_s``; a number, or a boolean); the verdict:
 ``passed`` (the scenario's criteria), ``verdict`` (``pass`` | ``fail`` | ``crash`` | ``error``:
 a crash whatever the criteria say, an error when the flight could not run, with its message
-in ``error``), ``failed`` (the failed criteria's metrics, comma-separated), ``criteria``
-(JSON: each criterion's metric, value, limit and result), ``worst_criterion`` and
+in ``error``), ``failed`` (the failed checks' metrics, comma-separated), ``criteria``
+(JSON: each check's metric, value, limit and result: the scenario's criteria, the take-off
+check testbed/score.py adds to a timeline with a take-off, and :data:`UNSTABLE` with the
+verdict rule's reasons when it found the flight unstable), ``worst_criterion`` and
 ``worst_margin`` (the criterion furthest from its limit, :func:`margin`), ``wall_s``.
 """
 
 from __future__ import annotations
 
 import functools
+import itertools
 import json
 import math
 import os
@@ -36,9 +39,11 @@ from typing import Any
 from testbed.campaign.spec import Flight
 
 __all__ = ["fly_flight", "flight_row", "error_row", "margin", "code_version", "warm_up",
-           "VERDICTS", "IDENTITY"]
+           "VERDICTS", "IDENTITY", "UNSTABLE"]
 
 VERDICTS = ("pass", "fail", "crash", "error")
+#: the check a flight the verdict rule calls unstable fails, whatever its criteria say
+UNSTABLE = "verdict.unstable"
 #: the columns every row has besides its axes and metrics
 IDENTITY = ("flight_id", "campaign", "family", "base", "seed", "scenario_hash", "code_version",
             "worker", "axes", "overrides", "command", "verdict", "passed", "failed", "criteria",
@@ -67,10 +72,11 @@ def code_version() -> str:
 def margin(check: dict) -> float:
     """How far a criterion's value is inside its limit, relative to it: (max − v)/|max| or
     (v − min)/|min| (the smaller of both; |limit| below 1e-9 counts as 1), ≥ 0 when it passes;
-    an ``equals`` criterion 0 passed, −1 failed; a value that is missing or NaN (a settling
+    an ``equals`` criterion (or a check the scenario did not write: the take-off's, the
+    verdict rule's) 0 passed, −1 failed; a value that is missing or NaN (a settling
     time never reached) −∞."""
     v, c = check["value"], check["criterion"]
-    if c.equals is not None:
+    if c is None or c.equals is not None:
         return 0.0 if check["passed"] else -1.0
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return -math.inf
@@ -126,7 +132,12 @@ def _identity(flight: Flight) -> dict[str, Any]:
 def flight_row(flight: Flight, report: dict, criteria, wall_s: float) -> dict[str, Any]:
     """The row of a flown flight from its score (testbed/score.py) and the scenario's
     criteria (Criterion objects, in the report's order)."""
-    checks = [{**c, "criterion": crit} for c, crit in zip(report["criteria"], criteria)]
+    checks = [{**c, "criterion": crit} for c, crit in
+              itertools.zip_longest(report["criteria"], criteria)]
+    if report.get("verdict") == "unstable":
+        checks.append({"metric": UNSTABLE, "value": "; ".join(report["verdict_reasons"]),
+                       "limit": "stable (testbed/verdict.py)", "passed": False,
+                       "criterion": None})
     margins = [margin(c) for c in checks]
     worst = min(range(len(checks)), key=margins.__getitem__) if checks else None
     crashed = bool(report["flight"]["crashed"])

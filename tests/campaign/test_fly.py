@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import write_campaign
-from testbed.campaign.fly import flight_row, fly_flight, margin
+from testbed.campaign.fly import UNSTABLE, flight_row, fly_flight, margin
 from testbed.campaign.spec import expand, load_campaign
 from testbed.cli import main
 from testbed.run import run_scenario
@@ -104,3 +104,24 @@ def test_a_crash_is_the_verdict_whatever_the_criteria_say(tmp_path):
               "flight": {"crashed": True, "max_tilt_deg": 170.0}}
     row = flight_row(flight, report, (), 0.1)
     assert row["verdict"] == "crash" and row["flight.crashed"] is True
+
+
+def test_a_failed_check_the_scenario_did_not_write_is_in_the_row(tmp_path):
+    # the take-off check score.py adds, and the verdict rule's instability: a flight failed by
+    # either said 'fail' with no failed metric (an unstable tilt-steps flight, 03de6023c91a895b)
+    flight = expand(load_campaign(write_campaign(tmp_path)))[0]
+    crit = Criterion("hover.tilt.rms_deg", max=2.0)
+    report = {"passed": False, "verdict": "unstable",
+              "verdict_reasons": ["level-2 tilt rms 9.9° > 5°"],
+              "criteria": [{"metric": crit.metric, "value": 1.0, "limit": crit.describe(),
+                            "passed": True},
+                           {"metric": "flight.took_off", "value": False,
+                            "limit": "= true (a take-off in the timeline)", "passed": False}],
+              "segments": {}, "flight": {"crashed": False}}
+    row = flight_row(flight, report, (crit,), 0.1)
+    assert row["verdict"] == "fail"
+    assert row["failed"] == f"flight.took_off,{UNSTABLE}"
+    checks = {c["metric"]: c for c in json.loads(row["criteria"])}
+    assert checks[UNSTABLE]["value"] == "level-2 tilt rms 9.9° > 5°"
+    assert not checks["flight.took_off"]["passed"] and checks[crit.metric]["passed"]
+    assert row["worst_margin"] == -1.0

@@ -41,6 +41,17 @@ def test_the_cost_of_a_flight_is_its_mean_use_of_the_limits_plus_the_failures():
     assert flight_cost({"verdict": "error", "criteria": "[]"}, CRITERIA) > CAP
 
 
+def test_a_failed_check_the_scenario_did_not_write_is_a_failure_not_a_criterion():
+    # the campaign row's take-off check and the verdict rule's (testbed/campaign/fly.py): a
+    # KeyError stopped mavhil tune on the first row that had them
+    row = _row(1.0)
+    checks = json.loads(row["criteria"]) + [
+        {"metric": "flight.took_off", "value": True, "passed": True},
+        {"metric": "verdict.unstable", "value": "hold tilt rms 9.9° > 5°", "passed": False}]
+    row = {"verdict": "fail", "criteria": json.dumps(checks)}
+    assert flight_cost(row, CRITERIA) == pytest.approx((0.5 + 0.0 + 0.5) / 3 + FAIL_PENALTY)
+
+
 def test_the_gains_searched_by_default_are_the_law_s_nonzero_gains_not_its_limits():
     s = setup("altitude-step", "pid")
     assert set(s.gains) >= {"PID_ROLL_KP", "PID_ROLL_KI", "PID_ROLL_KD", "PID_YAW_KD"}

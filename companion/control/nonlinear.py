@@ -36,7 +36,8 @@ from dataclasses import dataclass
 from companion.control.base import BOUND, GAIN, AttitudeSetpoint, LawBase, Wrench, ranged
 from companion.estimate import Estimate
 
-__all__ = ["NonlinearGains", "NonlinearController", "tilt_prioritised_target", "for_airframe"]
+__all__ = ["NonlinearGains", "NonlinearController", "tilt_prioritised_target", "for_airframe",
+           "outer_gain"]
 
 Vec3 = tuple[float, float, float]
 INF = math.inf
@@ -173,8 +174,36 @@ class NonlinearController(LawBase):
                 self._frozen[k] = True
 
 
+#: the bundled outer-loop gain (1/s) on fast rotors (lag ≤ TAU_FAST) and on slow ones (≥ TAU_SLOW)
+KP_FAST, KP_SLOW = 9.0, 7.0
+TAU_FAST, TAU_SLOW = 0.05, 0.08  # s
+
+
+def outer_gain(motor_tau: float) -> float:
+    """The bundled tilt gain k_p for rotors of lag ``motor_tau``: 9 1/s up to 0.05 s, 7 1/s
+    from 0.08 s, linear between.
+
+    With the 20 rad/s rate loop the small-angle cascade is s² + b s + (k_p/2) b, b = 20 rad/s:
+    k_p = 7 puts its slow pole at 4.5 rad/s, a 10–90 % rise of 0.49 s, at the pilot tilt
+    steps' 0.5 s limit, and 40–80 ms of link latency failed it on the 1.25 kg quads; k_p = 9
+    puts the pole at 6.8 rad/s. Slower rotors cannot carry that, their lag being inside the
+    rate loop. The envelope campaign's flights of this law (issue 16; 103 per airframe),
+    passed per k_p:
+
+    k_p (1/s)                          5     6     7     8     9    10
+    quad-1250, quad-x-px4 (0.05 s)     ·     ·   177     ·   203   203   of 206
+    quad-offboard (0.08 s)             ·     ·   100    96    83     ·   of 103
+    quad-650 (0.178 s)                 ·     ·    83     ·    52     ·   of 103 (5 crashes at 9)
+    quad-offboard and quad-650       103   114   183     ·     ·     ·   of 206
+    """
+    f = min(1.0, max(0.0, (motor_tau - TAU_FAST) / (TAU_SLOW - TAU_FAST)))
+    return KP_FAST + f * (KP_SLOW - KP_FAST)
+
+
 def for_airframe(airframe) -> NonlinearController:
-    """The bundled ``nonlinear`` law: k_p = 7 1/s (6 on yaw), a 20 rad/s rate loop (tuned as
-    companion/registry.py says; grid k_p 4–10 × rate-loop bandwidth 10–26 rad/s, 0.90 s)."""
+    """The bundled ``nonlinear`` law: k_p from the rotors' lag (:func:`outer_gain`; 6 1/s on
+    yaw), a 20 rad/s rate loop (tuned as companion/registry.py says; grid k_p 4–10 × rate-loop
+    bandwidth 10–26 rad/s, 0.90 s, on quad-1250 gave k_p 7, which the envelope raised)."""
+    kp = outer_gain(airframe.motor.tau)
     return NonlinearController(NonlinearGains.for_inertia(airframe.inertia, rate_bw=20.0,
-                                                          k_p=(7.0, 7.0, 6.0)))
+                                                          k_p=(kp, kp, 6.0)))

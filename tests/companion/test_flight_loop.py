@@ -142,9 +142,10 @@ def test_one_metre_altitude_step_settles_in_two_seconds_without_overshoot(contro
 
 @pytest.mark.parametrize("controller", list(ATTITUDE_LAWS))
 def test_twenty_degree_roll_step(controller):
-    """ALT_HOLD, the pilot's stick right for 20° of roll: rise (10–90 %) ≤ 0.4 s (0.7 s for the
-    nonlinear cascade, whose outer loop ω_d = k_p sin(μ/2) η is a 2/k_p ≈ 0.29 s lag),
-    overshoot ≤ 10 %, into ±2° in ≤ 1.0 s, on the true roll angle."""
+    """ALT_HOLD, the pilot's stick right for 20° of roll: rise (10–90 %) ≤ 0.4 s, overshoot
+    ≤ 10 %, into ±2° in ≤ 1.0 s, on the true roll angle. (The nonlinear cascade was allowed
+    0.7 s while its outer gain was 7 1/s on these fast rotors: companion/control/nonlinear.py
+    outer_gain.)"""
     af = load_airframe(AIRFRAME)
     g = FlightStack(af).pilot.gains
     stick = math.sin(math.radians(20.0)) / g.k_s / g.alpha_max
@@ -157,7 +158,7 @@ def test_twenty_degree_roll_step(controller):
     assert target == pytest.approx(20.0, abs=0.1)
     r10 = next(t[i] for i, v in enumerate(roll) if v >= 0.1 * target)
     r90 = next(t[i] for i, v in enumerate(roll) if v >= 0.9 * target)
-    assert r90 - r10 <= (0.7 if controller == "nonlinear" else 0.4), (controller, r90 - r10)
+    assert r90 - r10 <= 0.4, (controller, r90 - r10)
     assert max(roll) <= 1.1 * target, (controller, max(roll))
     assert _settle(t, roll, target, 2.0) <= 1.0
 

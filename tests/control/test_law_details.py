@@ -11,7 +11,8 @@ from companion.control import (AttitudeSetpoint, BacksteppingController, Backste
                                LqrController, LqrGains, NonlinearController, NonlinearGains,
                                PidAxis, PidController, PidGains, TiltPdController, TiltPdGains)
 from companion.control.lqr import lqr_gain
-from companion.control.nonlinear import tilt_prioritised_target
+from companion.control.nonlinear import for_airframe as nonlinear_for_airframe
+from companion.control.nonlinear import outer_gain, tilt_prioritised_target
 from companion.control.tilt_pd import tilt_yaw_split
 from companion.estimate import Estimate
 
@@ -120,6 +121,20 @@ def test_tilt_pd_optional_integral_is_bounded():
 
 
 # ---------------------------------------------------------------- nonlinear
+
+@pytest.mark.parametrize("tau, kp", [(0.02, 9.0), (0.05, 9.0), (0.065, 8.0), (0.08, 7.0),
+                                     (0.178, 7.0)])
+def test_nonlinear_outer_gain_follows_the_rotor_lag(tau, kp):
+    assert outer_gain(tau) == pytest.approx(kp)
+
+
+def test_nonlinear_bundled_gain_by_airframe():
+    from mavhil.airframe import load_airframe
+    kp = {n: nonlinear_for_airframe(load_airframe(n)).gains.k_p
+          for n in ("quad-1250", "quad-x-px4", "quad-offboard", "quad-650")}
+    assert kp == {"quad-1250": (9.0, 9.0, 6.0), "quad-x-px4": (9.0, 9.0, 6.0),
+                  "quad-offboard": (7.0, 7.0, 6.0), "quad-650": (7.0, 7.0, 6.0)}
+
 
 def test_nonlinear_closed_form_with_gyroscopic_term():
     g = NonlinearGains(inertia=(0.02, 0.03, 0.05), k_p=(4.0, 4.0, 4.0), k_rate=(0.1, 0.2, 0.3),

@@ -63,8 +63,18 @@ class NonlinearGains:
     def for_inertia(inertia: Vec3, rate_bw: float = 12.0, yaw_rate_bw: float = 7.5,
                     **kw) -> "NonlinearGains":
         """Scaled to an airframe: K = rate_bw · I (rate-loop bandwidth, rad/s), yaw
-        yaw_rate_bw · I_zz; other fields from ``kw``."""
+        yaw_rate_bw · I_zz; the rate integrator K_i and its bound i_max in proportion to the
+        inertia, from the defaults' on the defaults' inertia (the 1.25 kg quad), so that they
+        are the same angular accelerations on every airframe; other fields from ``kw``.
+
+        (K_i and i_max were the 1.25 kg quad's N·m on every airframe: on quad-650, whose
+        inertia is 11× smaller, the integral was 11× stronger and rang after a 45° upset for
+        3.2–3.7 s, against the envelope's 2.5 s.)"""
         k = tuple(rate_bw * i for i in inertia)
+        ref = NonlinearGains()
+        scale = tuple(i / r for i, r in zip(inertia, ref.inertia))
+        kw.setdefault("k_i_rate", tuple(ki * s for ki, s in zip(ref.k_i_rate, scale)))
+        kw.setdefault("i_max", ref.i_max * max(scale[0], scale[1]))
         return NonlinearGains(inertia=tuple(inertia),
                               k_rate=(k[0], k[1], yaw_rate_bw * inertia[2]), **kw)
 

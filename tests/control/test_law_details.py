@@ -136,6 +136,18 @@ def test_nonlinear_bundled_gain_by_airframe():
                   "quad-offboard": (7.0, 7.0, 6.0), "quad-650": (7.0, 7.0, 6.0)}
 
 
+def test_nonlinear_rate_integrator_scales_with_the_inertia():
+    from companion.control import NonlinearGains
+    ref = NonlinearGains()
+    small = NonlinearGains.for_inertia((0.0021, 0.0021, 0.0017))  # quad-650
+    for k in range(3):
+        assert small.k_i_rate[k] / small.inertia[k] == pytest.approx(
+            ref.k_i_rate[k] / ref.inertia[k])
+    assert small.i_max / small.inertia[0] == pytest.approx(ref.i_max / ref.inertia[0])
+    same = NonlinearGains.for_inertia(ref.inertia)
+    assert (same.k_i_rate, same.i_max) == (ref.k_i_rate, ref.i_max)
+
+
 def test_nonlinear_closed_form_with_gyroscopic_term():
     g = NonlinearGains(inertia=(0.02, 0.03, 0.05), k_p=(4.0, 4.0, 4.0), k_rate=(0.1, 0.2, 0.3),
                        k_i_rate=(0, 0, 0), rate_max=(100, 100, 100))

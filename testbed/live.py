@@ -159,6 +159,22 @@ class Live:
     def alive(self, name: str) -> bool:
         return self.children.procs[name].poll() is None
 
+    def children_state(self) -> str:
+        """Each child: running, or its exit status and the last lines of its log (why a
+        command went unanswered)."""
+        out = []
+        for name, proc in self.children.procs.items():
+            code = proc.poll()
+            if code is None:
+                out.append(f"{name} running")
+                continue
+            try:
+                tail = " | ".join(self.log(name).strip().splitlines()[-3:])
+            except OSError:
+                tail = "no log"
+            out.append(f"{name} exited {code}: {tail}")
+        return "; ".join(out) + f"; {len(self.heartbeats)} heartbeats heard"
+
     def log(self, name: str) -> str:
         return (self.workdir / f"{name}.log").read_text(errors="replace")
 
@@ -358,10 +374,11 @@ class Live:
             if ack is not None and ack.result == M.MAV_RESULT_ACCEPTED:
                 break
             if time.monotonic() > end:
-                raise RuntimeError(f"take-off refused: {[t for _, t in self.texts][-5:]}")
+                raise RuntimeError(f"take-off refused: {[t for _, t in self.texts][-5:]}; "
+                                   f"{self.children_state()}")
             time.sleep(0.3)
         self.pilot = (0, 0, 500, 0)  # centred: hold the altitude once TAKEOFF hands over
         left = max(1.0, end - time.monotonic())
         if self.wait_until(lambda: self.hovering(altitude, band=0.15), left) is None:
             raise RuntimeError(f"no hover at {altitude} m: {self.truth()}, "
-                               f"{[t for _, t in self.texts][-5:]}")
+                               f"{[t for _, t in self.texts][-5:]}; {self.children_state()}")

@@ -10,7 +10,7 @@ import shlex
 import numpy as np
 import pytest
 
-from conftest import write_campaign
+from campaign_files import write_campaign
 from testbed.campaign.fly import UNSTABLE, flight_row, fly_flight, margin
 from testbed.campaign.spec import expand, load_campaign
 from testbed.cli import main

@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from conftest import write_campaign
+from campaign_files import write_campaign
 from testbed.campaign.processes import dask_processes, executing
 from testbed.campaign.runner import run_campaign
 from testbed.campaign.spec import expand, load_campaign, sample

@@ -8,7 +8,7 @@ from collections import Counter
 
 import pytest
 
-from conftest import write_campaign
+from campaign_files import write_campaign
 from mavhil.errors import ConfigError
 from testbed.campaign.spec import expand, load_campaign, parse_campaign, sample, select
 from testbed.overrides import parse_override

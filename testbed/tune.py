@@ -14,8 +14,9 @@ use of its limit, ``u = value / max`` (or ``min / value`` for a lower limit; for
 ``equals`` criterion 0 when it holds), with ``u`` capped at :data:`CAP` (a settling time
 never reached counts as the cap), plus :data:`FAIL_PENALTY` for every criterion the flight
 fails, and for the checks a campaign row adds when they fail (the take-off, the verdict
-rule's ``verdict.unstable``: testbed/campaign/fly.py); the cost of the gains is the mean over the flights. So gains that pass everywhere cost
-less than 1 + 0 penalties, and among those the ones with more margin cost less.
+rule's ``verdict.unstable``: testbed/campaign/fly.py); the cost of the gains is the mean over
+the flights. So gains that pass everywhere cost less than 1 + 0 penalties, and among those
+the ones with more margin cost less.
 
 **The search** is ``scipy.optimize.minimize`` (Nelder–Mead by default) over the logarithm of
 each gain relative to its value in the scenario as bundled: ``g_i = g0_i · exp(x_i)``,

@@ -184,7 +184,8 @@ class NonlinearController(LawBase):
                 self._frozen[k] = True
 
 
-#: the bundled outer-loop gain (1/s) on fast rotors (lag ≤ TAU_FAST) and on slow ones (≥ TAU_SLOW)
+#: the bundled outer-loop gain (1/s) on fast rotors (lag ≤ TAU_FAST) and on slow ones
+#: (lag ≥ TAU_SLOW)
 KP_FAST, KP_SLOW = 9.0, 7.0
 TAU_FAST, TAU_SLOW = 0.05, 0.08  # s
 
@@ -203,7 +204,7 @@ def outer_gain(motor_tau: float) -> float:
     k_p (1/s)                          5     6     7     8     9    10
     quad-1250, quad-x-px4 (0.05 s)     ·     ·   177     ·   203   203   of 206
     quad-offboard (0.08 s)             ·     ·   100    96    83     ·   of 103
-    quad-650 (0.178 s)                 ·     ·    83     ·    52     ·   of 103 (5 crashes at 9)
+    quad-650 (0.178 s)                 ·     ·    83     ·    52     ·   of 103 (9: 5 crashes)
     quad-offboard and quad-650       103   114   183     ·     ·     ·   of 206
     """
     f = min(1.0, max(0.0, (motor_tau - TAU_FAST) / (TAU_SLOW - TAU_FAST)))

@@ -37,3 +37,12 @@ def test_the_core_and_its_links_use_it():
     sent = mavlink2.MAVLink_current_mode_message(4, 2, 2)
     (got,) = peer.decode(codec.encode(sent))
     assert got.get_type() == "CURRENT_MODE" and got.custom_mode == 2
+
+
+def test_pymavlink_takes_its_fast_crc():
+    """fastcrc is a dependency: without it pymavlink falls back to a per-byte Python loop, the
+    same checksums at 4x the cost of packing a message (bench/frame.py)."""
+    assert mavlink2.x25crc.__name__ == "_x25crc_fast"
+    payload = bytes(range(40))
+    slow = mavlink2._x25crc_slow(payload)
+    assert mavlink2.x25crc(payload).crc == slow.crc

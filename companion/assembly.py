@@ -27,11 +27,10 @@ from companion.node import CompanionNode
 from companion.trajectory import TrajectorySpec, pose_function
 from companion.trirotor import TriRotorStack
 from mavhil.airframe import Airframe, load_airframe
+from mavhil.contract import OUTPUTS
 from mavhil.errors import ConfigError
 
 __all__ = ["CompanionSpec", "OUTPUTS", "build_stack", "build_node"]
-
-OUTPUTS = ("motors", "attitude")  # HIL_ACTUATOR_CONTROLS | SET_ATTITUDE_TARGET
 
 
 @dataclass(frozen=True)

@@ -7,14 +7,15 @@ import dataclasses
 import sys
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 from companion import registry
-from companion.assembly import OUTPUTS, CompanionSpec, build_node, build_stack
-from companion.node import CompanionNode
-from companion.param_file import ParamFile
-from mavhil.contract import MODE_NUMBERINGS
 from mavhil.config import read_settings, rule
-from mavhil.link import LinkGroup, Signing, open_link
+from mavhil.contract import MODE_NUMBERINGS, OUTPUTS
 from mavhil.link.wait import DEFAULT_SPIN_S, SPIN_MS_PROBLEM, spin_ms_ok
+
+if TYPE_CHECKING:
+    from companion.node import CompanionNode
 
 __all__ = ["CompanionSettings", "add_arguments", "settings", "build", "run",
            "VEHICLE_PEER_TIMEOUT_S"]
@@ -128,6 +129,11 @@ def build(s: dict, origin: dict[str, str] | None = None) -> CompanionNode:
     """The node ``mavhil companion`` runs: built by the composition root on the links the
     settings name; ``origin`` says where each setting came from (the --config file or a
     flag), so that a name the registry refuses is reported there."""
+    # imported here, not above: ``mavhil companion --help`` needs none of the stack
+    from companion.assembly import CompanionSpec, build_node, build_stack
+    from companion.param_file import ParamFile
+    from mavhil.link import LinkGroup, Signing, open_link
+
     origin = origin or {}
     spec = CompanionSpec(airframe=s["airframe"], controller=s["controller"],
                          estimator=s["estimator"], output=s["output"],

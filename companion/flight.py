@@ -41,29 +41,12 @@ from companion.estimators.deferred import DeferredCorrection
 from companion.estimators.delay import DelayCompensator
 from companion.estimators.vertical_delay import VerticalPredictor, climb_acceleration
 from companion.modes import Mode
+from companion.pilot_command import CENTRED, PilotCommand
 from mavhil.airframe import G, Airframe
 from mavhil.measurements import SensorFrame
 
 __all__ = ["FlightConfig", "FlightStack", "FrameOutput", "PilotCommand", "CENTRED"]
 
-
-@dataclass(frozen=True, slots=True)
-class PilotCommand:
-    """MANUAL_CONTROL scaled: x forward tilt, y right tilt (−1..1, the pilot's frame), z 0..1
-    thrust (0.5 = hold in the altitude modes), r yaw rate (−1..1). ``live`` False: no pilot
-    is flying the sticks (a ground station without them, or theirs gone quiet): the sticks
-    are centred, and in ATTITUDE the thrust is the hover thrust in the air, none on the
-    ground, never the stick's."""
-
-    x: float = 0.0
-    y: float = 0.0
-    z: float = 0.0
-    r: float = 0.0
-    live: bool = True
-
-
-#: no pilot on the sticks: centred, hold (PilotCommand.live)
-CENTRED = PilotCommand(z=0.5, live=False)
 
 #: m, the take-off altitude's parameter range: above TAKEOFF_MARGIN (companion/modes.py)
 TAKEOFF_RANGE = {"lo": 0.3, "hi": 100.0}

@@ -42,7 +42,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 
-from companion.flight import PilotCommand
+from companion.pilot_command import PilotCommand
 from companion.ground import GcsSide
 from companion.latency import LinkLatency
 from companion.vehicle_time import AHEAD, BACK, NEW, STALE, VehicleTime
@@ -51,7 +51,8 @@ from companion.param_file import ParamFile
 from companion.params import stack_params
 from mavhil import wire
 from mavhil.airframe import G as GRAVITY
-from mavhil.contract import AUTOPILOT_COMPID, LOOP_MS, MODE_NUMBERINGS, UNSIGNED, VEHICLE_SYSID
+from mavhil.contract import (AUTOPILOT_COMPID, LOOP_MS, MODE_NUMBERINGS, OUTPUTS, UNSIGNED,
+                             VEHICLE_SYSID)
 from mavhil.geometry import tilt_between
 from mavhil.heap import frozen_heap
 from mavhil.link import Link, Rejections
@@ -63,7 +64,6 @@ from mavhil.window import window
 __all__ = ["CompanionNode", "NodeStats"]
 
 log = logging.getLogger(__name__)
-OUTPUTS = ("motors", "attitude")
 VEHICLE = (VEHICLE_SYSID, AUTOPILOT_COMPID)  # who speaks on the vehicle link
 OVERSPEED = 1.5  # × the motor's top speed: an ESC report above it is not a rotor's
 BATTERY_STALE_S = 3.0  # s without a battery report (sent at 2 Hz): the reading is lost

@@ -29,10 +29,12 @@ import importlib
 import os
 import re
 import sys
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
-from mavhil.airframe import Airframe
 from mavhil.errors import ConfigError
+
+if TYPE_CHECKING:  # annotations only: the registry's names need no numpy (``--help``)
+    from mavhil.airframe import Airframe
 
 __all__ = ["ATTITUDE_LAWS", "POSE_LAWS", "ESTIMATORS", "CONTROLLER_GROUP", "ESTIMATOR_GROUP",
            "make_controller", "make_estimator", "controller_names", "estimator_names",

@@ -57,7 +57,7 @@ from mavhil.dialect import mavlink2
 __all__ = ["VEHICLE_SYSID", "AUTOPILOT_COMPID", "COMPANION_COMPID", "GCS_SYSID", "GCS_COMPID",
            "FORCE_DISARM", "Mode", "MODE_NAMES", "CUSTOM_MODE", "MODE_OF_CUSTOM",
            "STANDARD_MODE", "MODE_OF_STANDARD", "ARDUCOPTER_MODES", "requested_mode",
-           "MODE_NUMBERINGS", "PX4_CUSTOM_MODE", "custom_mode", "IGNORE_ROLL_RATE", "IGNORE_PITCH_RATE",
+           "MODE_NUMBERINGS", "OUTPUTS", "PX4_CUSTOM_MODE", "custom_mode", "IGNORE_ROLL_RATE", "IGNORE_PITCH_RATE",
            "IGNORE_YAW_RATE", "IGNORE_RATES", "IGNORE_THRUST", "IGNORE_ATTITUDE", "LOOP_MS",
            "LOOP_US", "LATENCY_MS", "RADIO_LOSS", "LATENCY_SOURCE", "LATENCY_SOURCES",
            "SIGNING_VEHICLE", "SIGNING_GCS", "UNSIGNED", "STICK_SCALE",
@@ -128,6 +128,9 @@ PX4_MODE = {2: Mode.TAKEOFF, 3: Mode.POSITION, 6: Mode.LAND}  # AUTO sub mode â†
 PX4_MAIN = {2: Mode.ALT_HOLD, 3: Mode.VELOCITY, 7: Mode.ATTITUDE}  # main mode â†’ ours
 
 MODE_NUMBERINGS = ("arducopter", "px4")
+#: what a companion sends its vehicle each frame: HIL_ACTUATOR_CONTROLS (motors, every loop
+#: closed on the companion) or SET_ATTITUDE_TARGET (attitude, the vehicle closes the inner loop)
+OUTPUTS = ("motors", "attitude")
 
 
 def _px4(main: int, sub: int = 0) -> int:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from companion.flight import CENTRED, PilotCommand
+from companion.pilot_command import CENTRED, PilotCommand
 from companion.ground.commands import Commands
 from companion.ground.parameters import Parameters
 from companion.ground.relay import Relay

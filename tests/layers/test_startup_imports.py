@@ -15,12 +15,15 @@ import sys
 import pytest
 
 HEAVY = ("scipy", "filterpy", "numba", "textual", "matplotlib")
+HELP = "from testbed.cli import main\ntry:\n    main(['companion', '--help'])\nexcept SystemExit:\n    pass"
 
 
-def loaded_after(code: str) -> list[str]:
-    """The top-level packages of HEAVY a fresh interpreter holds after running ``code``."""
-    probe = (f"{code}\nimport json, sys\n"
-             f"print(json.dumps(sorted({{m.split('.')[0] for m in sys.modules}} & {set(HEAVY)!r})))")
+def loaded_after(code: str, heavy=HEAVY) -> list[str]:
+    """The modules of ``heavy`` a fresh interpreter holds after running ``code``: a top-level
+    package's name stands for the package and its modules."""
+    probe = (f"{code}\nimport json, sys\nheavy = {tuple(heavy)!r}\n"
+             "print(json.dumps(sorted({h for h in heavy for m in sys.modules\n"
+             "                         if m == h or m.startswith(h + '.')})))")
     r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -29,10 +32,22 @@ def loaded_after(code: str) -> list[str]:
 @pytest.mark.parametrize("code", [
     "import companion.node",
     "import companion.cli",
-    "from testbed.cli import main\ntry:\n    main(['companion', '--help'])\nexcept SystemExit:\n    pass",
+    HELP,
 ])
 def test_companion_start_up_imports_nothing_heavy(code):
     assert loaded_after(code) == []
+
+
+def test_companion_help_imports_no_stack_and_no_numpy():
+    """``--help`` builds the argument parser only: the stack (and numpy) when a node is built."""
+    assert loaded_after(HELP, ("numpy", "companion.flight", "companion.node")) == []
+
+
+def test_the_node_imports_no_part_of_the_stack():
+    """The node does I/O only; the stack it flies is built by companion/assembly.py."""
+    assert loaded_after("import companion.node", ("companion.flight", "companion.control",
+                                                  "companion.estimators",
+                                                  "companion.allocation")) == []
 
 
 @pytest.mark.parametrize("code", [

@@ -1,11 +1,22 @@
 """Shared by every test: no test writes the user's own config folder (``mavhil up`` creates its
-signing key in ``$XDG_CONFIG_HOME/mavhil/``; the children a test starts inherit this)."""
+signing key in ``$XDG_CONFIG_HOME/mavhil/``; the children a test starts inherit this).
+
+The suite keeps Python's bytecode cache on, as a user's Python has it, even where the
+environment turns it off (PYTHONDONTWRITEBYTECODE, as this project's CI machine sets it): the
+suite starts hundreds of Python processes (plants, companions, Dask workers, the command line),
+and without the cache each compiles every module it imports from source, 0.2 s of a
+companion's 0.4 s start on that machine.
+"""
 
 from __future__ import annotations
 
 import os
+import sys
 
 import pytest
+
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)  # the children this suite starts
+sys.dont_write_bytecode = False  # and this process, from the test modules on
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -132,12 +132,17 @@ class MotorLead:
 
     def __init__(self, airframe: Airframe, tau_c: float):
         self.motor = airframe.motor
-        self.tau_c = tau_c
-        self.active = airframe.motor.tau > tau_c
         self._v_nom = airframe.battery.nominal_v
-        self._dt = -1.0
         self._alpha = self._ratio = 1.0
         self.omega: list[float] | None = None
+        self.retarget(tau_c)
+
+    def retarget(self, tau_c: float) -> None:
+        """Follow the speeds with the lag ``tau_c`` from the next command on; ``Ω̂`` is kept
+        (the rotors do not change speed because the target lag did)."""
+        self.tau_c = tau_c
+        self.active = self.motor.tau > tau_c
+        self._dt = -1.0  # β/α again at the next command
 
     def reset(self) -> None:
         self.omega = None
@@ -190,6 +195,19 @@ class FlightStack:
     law: object = None
     estimator: object = None
 
+    def _commanded_lag(self) -> float:
+        """s, the lag the rotors follow the mixer's speeds with: the lead's, or the motor's own
+        when the lead is off (motors faster than FLT_MOTOR_LAG)."""
+        return self.lead.tau_c if self.lead.active else self.airframe.motor.tau
+
+    def set_config(self, config: FlightConfig) -> None:
+        """A new config (PARAM_SET of an ``FLT_`` parameter): the next frame reads it, and the
+        parts built from its motor lag (the lead, the delay compensators' motor model) follow
+        a new ``motor_lag`` at once, keeping their state."""
+        self.config = config
+        self.lead.retarget(config.motor_lag)
+        self.delay.motor_tau = self.vertical.motor_tau = self._commanded_lag()
+
     def __post_init__(self) -> None:
         af, c = self.airframe, self.config
         if self.law is None:
@@ -202,9 +220,8 @@ class FlightStack:
         # 5 ms substeps: 8 per 40 ms of latency instead of 20 at 2 ms (≈ 20 µs less a frame);
         # the prediction moves by < 0.07° and < 0.05 rad/s even at ±4 rad/s and ±1 N·m
         self.lead = MotorLead(af, c.motor_lag)
-        tau_eff = c.motor_lag if self.lead.active else af.motor.tau  # the lag commands see
-        self.delay = DelayCompensator(af.inertia, tau_eff, substep=0.005)
-        self.vertical = VerticalPredictor(af.mass, tau_eff, substep=0.005)
+        self.delay = DelayCompensator(af.inertia, self._commanded_lag(), substep=0.005)
+        self.vertical = VerticalPredictor(af.mass, self._commanded_lag(), substep=0.005)
         t_max = af.max_thrust()
         # ωn = 5 rad/s, ζ = 0.8: a grid over ωn 3–6 × ζ 0.8–1.6 × K_i 2/8 × i_range 0.1/0.4 on
         # the 1 m step at 1.5 m (bench/control.py), 2 seeds: settles in 1.28 s, 1.5 % overshoot

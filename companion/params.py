@@ -275,5 +275,8 @@ def stack_params(stack, supervisor) -> ParamTable:
         table.add_dataclass("PLT", *assigned(stack.pilot, "gains"))
         table.add_dataclass("POS", *owned("position"), skip=("mass",))
     table.add_dataclass("FS", *assigned(supervisor, "config"))
-    table.add_dataclass("FLT", *assigned(stack, "config"))
+    # the multirotor stack builds parts from its config (the motor lead): set through set_config
+    flt = (lambda: stack.config, stack.set_config) if hasattr(stack, "set_config") else \
+        assigned(stack, "config")
+    table.add_dataclass("FLT", *flt)
     return table

@@ -113,6 +113,27 @@ def test_a_bound_that_came_back_through_float32_is_taken_as_the_bound():
         params.set("ALT_THR_MAX", full * 1.001)
 
 
+def test_a_motor_lag_set_in_flight_retargets_the_lead_and_keeps_the_rotor_speeds():
+    """FLT_MOTOR_LAG is read where the lead and the delay compensators were built: a PARAM_SET
+    reaches them (it was accepted and read back, and changed nothing), and the lead's speed
+    model of the rotors (Ω̂) is not reset by it."""
+    node = _node("quad-650")
+    stack = node.stack
+    stack.lead.start((200.0, 210.0, 220.0, 230.0))
+    before = stack.lead.speeds([224.0] * 4, [0.936] * 4, None, 0.02)
+    omega = list(stack.lead.omega)
+    assert node.params.set("FLT_MOTOR_LAG", 0.04) == pytest.approx(0.04)
+    assert stack.config.motor_lag == pytest.approx(0.04)
+    assert stack.lead.omega == omega
+    assert stack.delay.motor_tau == stack.vertical.motor_tau == pytest.approx(0.04)
+    stack.lead.omega = list(omega)
+    after = stack.lead.speeds([224.0] * 4, [0.936] * 4, None, 0.02)
+    # a faster target lag: a larger lead toward the same speeds
+    assert all(abs(a - 224.0) > abs(b - 224.0) for a, b in zip(after, before))
+    node.params.set("FLT_MOTOR_LAG", 0.3)  # slower than the motor: no lead, the motor's lag
+    assert not stack.lead.active and stack.delay.motor_tau == pytest.approx(0.178)
+
+
 def test_a_law_whose_set_gains_raises_is_refused_and_keeps_its_gains():
     node = _node(controller="lqr")
     law = node.stack.law

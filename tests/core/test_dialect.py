@@ -40,8 +40,9 @@ def test_the_core_and_its_links_use_it():
 
 
 def test_pymavlink_takes_its_fast_crc():
-    """fastcrc is a dependency: without it pymavlink falls back to a per-byte Python loop, the
-    same checksums at 4x the cost of packing a message (bench/frame.py)."""
+    """fastcrc is a dependency (pymavlink 2.4.50 requires it, older releases do not): without
+    it pymavlink falls back to a per-byte Python loop, the same checksums at 4x the cost of
+    packing a message and a third more for the frame's encode and decode (bench/frame.py)."""
     assert mavlink2.x25crc.__name__ == "_x25crc_fast"
     payload = bytes(range(40))
     slow = mavlink2._x25crc_slow(payload)

@@ -6,7 +6,6 @@ import argparse
 import dataclasses
 import sys
 from dataclasses import dataclass
-
 from typing import TYPE_CHECKING
 
 from companion import registry

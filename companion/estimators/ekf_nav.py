@@ -120,20 +120,24 @@ def _airspeed(x: np.ndarray) -> np.ndarray:
     return np.array([x[3] - x[18], x[4] - x[19], x[5]])
 
 
-def h_drag(x: np.ndarray, c: float) -> np.ndarray:
-    """Accelerometer x/y on a multirotor: ``−c (R(q)ᵀ (v − w))_xy + b_a,xy``, c = k_d/m
-    (1/s)."""
+def h_drag(x: np.ndarray, c: float, c2: float = 0.0) -> np.ndarray:
+    """Accelerometer x/y on a multirotor: ``−(c + c2 |u_k|) u_k + b_a,k`` for k = x, y with
+    ``u = R(q)ᵀ (v − w)`` the body airspeed; c (1/s) the linear and momentum drag over the
+    mass, c2 (1/m) the body's quadratic drag ½ ρ C_d A / m (sitl/aero.py's model)."""
     vb = h_dir(x[Q_], _airspeed(x))
-    return np.array([-c * vb[0] + x[13], -c * vb[1] + x[14]])
+    return np.array([-(c + c2 * abs(vb[0])) * vb[0] + x[13],
+                     -(c + c2 * abs(vb[1])) * vb[1] + x[14]])
 
 
-def H_drag(x: np.ndarray, c: float) -> np.ndarray:
-    """``∂h_drag/∂x`` (2 × N)."""
+def H_drag(x: np.ndarray, c: float, c2: float = 0.0) -> np.ndarray:
+    """``∂h_drag/∂x`` (2 × N): ``∂h_k/∂u_k = −(c + 2 c2 |u_k|)``."""
+    vb = h_dir(x[Q_], _airspeed(x))
+    k = np.array([[c + 2.0 * c2 * abs(vb[0])], [c + 2.0 * c2 * abs(vb[1])]])
     H = np.zeros((2, N))
-    H[:, Q_] = -c * H_dir(x[Q_], _airspeed(x))[:2, :4]
+    H[:, Q_] = -k * H_dir(x[Q_], _airspeed(x))[:2, :4]
     rt = _rot(x[Q_]).T[:2]
-    H[:, V_] = -c * rt
-    H[:, W_] = c * rt[:, :2]
+    H[:, V_] = -k * rt
+    H[:, W_] = k * rt[:, :2]
     H[0, 13] = 1.0
     H[1, 14] = 1.0
     return H
@@ -150,6 +154,7 @@ class NavEkfConfig:
     wind_walk: float = 0.05  # m/s/√s, the horizontal wind's random walk (gusts)
     p0_wind: float = 3.0  # m/s, the wind's spread at the start
     drag_c: float = 0.25  # k_d / m, 1/s (0 disables the drag measurement)
+    drag_c2: float = 0.0  # ½ ρ C_d A / m, 1/m: the body's quadratic drag
     drag_noise: float = 0.3  # m/s², model error of the drag measurement
     mag_heading_noise: float = 0.03  # rad
     baro_noise: float = 0.15  # m
@@ -317,7 +322,8 @@ class NavEkf:
         blocks = []
         # drag model on accel x/y
         if c.drag_c > 0.0:
-            blocks.append((np.array(imu.accel_b[:2]), H_drag(x, c.drag_c), h_drag(x, c.drag_c),
+            blocks.append((np.array(imu.accel_b[:2]), H_drag(x, c.drag_c, c.drag_c2),
+                           h_drag(x, c.drag_c, c.drag_c2),
                            np.eye(2) * c.drag_noise ** 2, self._gates[2], False))
         # magnetometer heading
         m = imu.mag_b
@@ -478,11 +484,28 @@ class NavEkf:
         return math.sqrt(0.5 * (P[0, 0] + P[1, 1]))
 
 
+def airframe_drag(airframe) -> tuple[float, float]:
+    """``(c, c2)`` of the drag measurement from the airframe's drag (sitl/aero.py): c the
+    linear drag and the rotors' H-force at hover speed over the mass, ``(D + k_d Ω_Σ,hover)/m``,
+    c2 the quadratic body drag ``½ ρ C_d A / m``; x and y averaged. What PX4's EKF2 takes as
+    EKF2_MCOEF and EKF2_BCOEF_X/Y, which its users identify from flight logs."""
+    d, m = airframe.drag, airframe.mass
+    omega_hover = math.sqrt(m * GRAVITY / (airframe.n_rotors * airframe.k_T))
+    linear = 0.5 * (d.linear[0] + d.linear[1])
+    quad = 0.5 * (d.cd_area[0] + d.cd_area[1])
+    return ((linear + d.rotor_drag * airframe.n_rotors * omega_hover) / m,
+            0.5 * d.rho * quad / m)
+
+
 def for_airframe(airframe, mag_w=None) -> NavEkf:
-    """The bundled ``nav`` estimator, with the Earth field ``mag_w`` (T, NED). A tilting
+    """The bundled ``nav`` estimator, with the Earth field ``mag_w`` (T, NED) and the drag
+    measurement of the airframe's own drag (:func:`airframe_drag`; the fixed 0.25 1/s it had
+    was 0.03–0.10 short on the bundled quads, 0.6 m/s² at 6 m/s, 3.5° of tilt). A tilting
     airframe's gets no drag measurement: its rotors' thrust has x/y components, so the
     multirotor model f_xy = −k_d v_b/m does not hold there."""
     kw = {} if mag_w is None else {"mag_w": tuple(mag_w)}
     if airframe.tilting:
         kw["drag_c"] = 0.0
+    else:
+        kw["drag_c"], kw["drag_c2"] = airframe_drag(airframe)
     return NavEkf(NavEkfConfig(**kw))

@@ -117,6 +117,9 @@ def test_nav_f_and_drag_jacobians(seed):
                                numeric_jacobian(lambda s: f_nav(s, gyro, accel, dt), x), atol=1e-8)
     np.testing.assert_allclose(H_drag(x, 0.25), numeric_jacobian(lambda s: h_drag(s, 0.25), x),
                                atol=1e-8)
+    # with the quadratic body drag (the bundled quads': c2 ≈ 0.01 1/m)
+    np.testing.assert_allclose(H_drag(x, 0.29, 0.3),
+                               numeric_jacobian(lambda s: h_drag(s, 0.29, 0.3), x), atol=1e-7)
 
 
 def test_nav_f_free_fall_and_hover():

@@ -182,3 +182,21 @@ def test_height_is_led_by_the_barometer_not_the_gps_wander():
     assert abs(e.altitude + truth[-1].p_w[2]) < 0.15
     from companion.estimators.ekf_nav import BGZ
     assert est.x[BGZ] == pytest.approx(3.0, abs=0.6)
+
+
+@pytest.mark.parametrize("name", ["quad-1250", "quad-650", "quad-offboard", "quad-x-px4"])
+def test_the_drag_measurement_is_the_airframes_drag_at_hover(name):
+    """The bundled nav EKF models the accelerometer's x/y as the plant's drag (sitl/aero.py):
+    linear, rotor H-force at hover speed and quadratic body drag, within 1 % from 0 to 8 m/s."""
+    from companion.estimators.ekf_nav import for_airframe
+    from mavhil.airframe import load_airframe
+    from sitl.aero import Aero
+    af = load_airframe(name)
+    c = for_airframe(af).config
+    omega_sum = af.n_rotors * math.sqrt(af.mass * 9.80665 / (af.n_rotors * af.k_T))
+    aero = Aero(af.drag)
+    for u in (0.5, 2.0, 4.0, 8.0):
+        plant = aero.force_b((u, -u, 0.0), omega_sum)
+        model = -(c.drag_c + c.drag_c2 * u) * u
+        assert plant[0] / af.mass == pytest.approx(model, rel=0.01)
+        assert plant[1] / af.mass == pytest.approx(-model, rel=0.01)

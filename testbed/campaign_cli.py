@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 
 from mavhil.errors import ConfigError
+from testbed.outputs import output_png
 
 __all__ = ["add_arguments", "run", "results_folder", "choose_flights"]
 
@@ -132,12 +133,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from testbed.campaign.report import draw, report_json, report_text
+    from testbed.campaign.report import axis_names, draw, report_json, report_text
     from testbed.campaign.table import ResultStore
 
     target = args.results
     if not target:
         raise ConfigError("report", "results", "give a results folder or the campaign file")
+    if args.worst < 0:
+        raise ConfigError("--worst", "worst", f"must be ≥ 0, got {args.worst}")
+    if args.png:
+        args.png = output_png(args.png, "png")
     folder = Path(target)
     wanted = None  # a campaign file: its flights only (a folder may hold others, of old runs)
     if folder.suffix == ".toml" or folder.is_file():
@@ -156,6 +161,10 @@ def _report(args: argparse.Namespace) -> int:
         if len(rows) != len(wanted) and not args.json:
             print(f"{len(rows)} of the campaign's {len(wanted)} flights are recorded")
     if args.png:
+        for flag in ("x", "y"):
+            if getattr(args, flag) not in axis_names(rows):
+                raise ConfigError(f"--{flag}", flag, f"no such axis: {getattr(args, flag)!r}; "
+                                                     f"choose one of {', '.join(axis_names(rows))}")
         draw(rows, args.png, args.x, args.y)
     if args.json:
         from testbed.score import to_jsonable

@@ -21,6 +21,7 @@ import numpy as np
 from companion import registry
 from mavhil.errors import ConfigError
 from mavhil.geometry import quat_to_euler
+from testbed.outputs import output_png
 from testbed.overrides import parse_override
 from testbed.plots import legend_outside, mark_times, readable_axis
 from testbed.run import run_scenario
@@ -106,13 +107,8 @@ def companion_overrides(sc, args: argparse.Namespace):
 def check_outputs(args: argparse.Namespace) -> None:
     """``--plot PNG`` in a folder that exists, ``--tlog DIR`` a folder (made now if missing):
     a ConfigError naming the flag before anything flies, not a traceback after."""
-    plot = getattr(args, "plot", None)
-    if plot:
-        folder = Path(plot).parent
-        if Path(plot).is_dir():
-            raise ConfigError(plot, "plot", "is a directory, not a file")
-        if not folder.is_dir():
-            raise ConfigError(plot, "plot", f"folder {folder} does not exist")
+    if getattr(args, "plot", None):
+        args.plot = output_png(args.plot, "plot")
     tlog = getattr(args, "tlog", None)
     if tlog:
         try:

@@ -22,6 +22,7 @@ import mavhil  # noqa: F401  (MAVLINK20 before pymavlink)
 from mavhil.dialect import DIALECT
 from mavhil.errors import ConfigError
 from testbed.fly_cli import require_matplotlib
+from testbed.outputs import output_png
 from testbed.plots import legend_outside, mark_times, readable_axis
 from testbed.review import Review, review, summary_text, to_jsonable
 
@@ -75,6 +76,7 @@ def plot_path_for(png: str, tlog: str, several: bool) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.plot:
         require_matplotlib("log")  # before reading anything
+        args.plot = output_png(args.plot, "plot")
     several = len(args.tlogs) > 1
     for name in args.tlogs:
         r = review(read_tlog(name))

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from mavhil.errors import ConfigError
+from testbed.outputs import output_file
 
 __all__ = ["add_arguments", "run", "cluster_fly"]
 
@@ -34,14 +35,34 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=5, metavar="N", help="seeds 0..N-1")
     p.add_argument("--mass-error", type=float, default=0.15, metavar="E",
                    help="fly the plant's mass at 1 - E and 1 + E of the nominal")
-    p.add_argument("--max-evaluations", type=int, default=60, metavar="N")
+    p.add_argument("--max-evaluations", type=int, default=60, metavar="N",
+                   help="at most N costs evaluated, each a small campaign (default 60)")
     p.add_argument("--method", default="Nelder-Mead",
-                   help="scipy.optimize.minimize method (Nelder-Mead, Powell, …)")
-    p.add_argument("--out", default=None, metavar="FILE", help="the parameter file written")
+                   help="scipy.optimize.minimize method: Nelder-Mead (default), Powell, "
+                        "COBYLA, COBYQA, L-BFGS-B, TNC, SLSQP, trust-constr")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="the parameter file written (default SCENARIO-LAW.params.toml here); "
+                        "its folder must exist")
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="an existing Dask scheduler (default: an embedded LocalCluster)")
-    p.add_argument("--workers", type=int, default=None, metavar="N")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="the embedded LocalCluster's worker processes (default: one a core)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+
+
+#: the scipy.optimize.minimize methods that take the search's bounds and need no gradient
+#: of their own (the gradient ones estimate it by finite differences of a noisy cost)
+METHODS = ("Nelder-Mead", "Powell", "COBYLA", "COBYQA", "L-BFGS-B", "TNC", "SLSQP",
+           "trust-constr")
+
+
+def search_method(name: str) -> str:
+    """``name`` as scipy spells it (matched without regard to case), or a ConfigError."""
+    for m in METHODS:
+        if m.lower() == name.lower():
+            return m
+    raise ConfigError("--method", "method", f"unknown method {name!r}; choose one of "
+                                            f"{', '.join(METHODS)}")
 
 
 def cluster_fly(client):
@@ -68,9 +89,12 @@ def run(args: argparse.Namespace) -> int:
     if args.max_evaluations < 1:
         raise ConfigError("--max-evaluations", "max_evaluations",
                           f"must be ≥ 1, got {args.max_evaluations}")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", "workers", f"must be ≥ 1, got {args.workers}")
+    args.method = search_method(args.method)
     s = setup(args.scenario, args.controller, patterns=args.gains,
               seeds=tuple(range(args.seeds)), mass_error=args.mass_error)
-    out = Path(args.out or f"{s.family.stem}-{args.controller}.params.toml")
+    out = Path(output_file(args.out or f"{s.family.stem}-{args.controller}.params.toml", "out"))
     print(f"mavhil tune: {args.controller} on {s.family.base}: {', '.join(s.gains)}; "
           f"{len(s.seeds) * len(s.mass_scales)} flights a cost (seeds {list(s.seeds)} × mass "
           f"{list(s.mass_scales)})", file=sys.stderr)
@@ -101,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
               f"passed ({len(result.history)} costs evaluated; {result.message})")
         for name, v0, v in zip(s.gains, s.start, best.values):
             print(f"  {name:<16} {v0:10.4g} → {v:.4g}")
-        print(f"parameter file written to {out} (mavhil companion --params {out}, "
-              f"mavhil up --params {out})")
+        law = shlex.quote(args.controller)
+        print(f"parameter file written to {out} (mavhil companion --controller {law} --params "
+              f"{out}, mavhil up --controller {law} --params {out})")
     return 0 if best.all_passed else 1

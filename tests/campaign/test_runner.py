@@ -159,6 +159,12 @@ def test_the_cli_flies_on_an_existing_scheduler_and_reports(tmp_path, capsys):
     assert "campaign small: 4 flights" in out and "latency_ms" in out
     assert "FAIL hover" in out and "tilt.tilt.rise_time_s = " in out and "mavhil fly " in out
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # an axis the flights do not have: named, nothing drawn
+    assert main(["campaign", "report", str(results), "--png", str(tmp_path / "no.png"),
+                 "--x", "latncy_ms"]) == 2
+    err = capsys.readouterr().err
+    assert "--x: x: no such axis: 'latncy_ms'; choose one of family, latency_ms" in err
+    assert not (tmp_path / "no.png").exists()
     assert main(["campaign", "report", str(results), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["flights"] == 4 and sum(data["verdicts"].values()) == 4

@@ -133,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(sig, _interrupt)
     try:
         status = int(module.run(args) or 0)
+        sys.stdout.flush()  # a reader gone (`| head`) raises here, into the handler below
         if getattr(module, "EXIT_AT_ONCE", False):
             _exit_now(status)
         return status
@@ -145,6 +146,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mavhil {name}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `mavhil modes | head`: the reader has gone, as for any filter
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error at exit
+        return 141  # 128 + SIGPIPE, what a shell reports for a command a pipe ended
 
 
 if __name__ == "__main__":

@@ -417,7 +417,7 @@ def _wind(r: Table) -> WindSpec:
     sigma and length may be one number for all three axes."""
     spec = WindSpec(kind=r.text("kind", "none", WIND_KINDS),
                     mean=r.vector("mean", (0.0, 0.0, 0.0)),
-                    sigma=r.vector("sigma", (0.0, 0.0, 0.0), scalar=True),
+                    sigma=r.vector("sigma", (0.0, 0.0, 0.0), scalar=True, ge=0.0),
                     tau=r.number("tau", 1.0, gt=0.0),
                     length=r.vector("length", (200.0, 200.0, 50.0), scalar=True, gt=0.0),
                     airspeed=r.number("airspeed", 2.0, gt=0.0))

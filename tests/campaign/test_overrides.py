@@ -58,6 +58,10 @@ def test_a_wrong_key_or_value_set_by_an_override_is_named_as_in_the_file():
     with pytest.raises(ConfigError) as err:
         load_scenario("pi4-recovery", [("link.up.loss", 2.0)])
     assert err.value.field == "link.up.loss"
+    for sigma in (-1.0, [0.1, -1.0, 0.0]):  # a standard deviation is never negative
+        with pytest.raises(ConfigError) as err:
+            load_scenario("pi4-recovery", [("wind.sigma", sigma)])
+        assert err.value.field == "wind.sigma" and "≥ 0" in err.value.problem
 
 
 def test_fly_override_flies_the_scenario_with_the_field_set(capsys):

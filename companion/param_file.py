@@ -1,12 +1,13 @@
 """The companion's parameter file (``--params``): saved whole and atomically, loaded whole or not
 at all, and a bad one never stops a flight.
 
-Format: TOML, one ``NAME = value`` a line in table order, then the end line
-``# end: N parameters``, written last, N the number of lines above it. A file that parses but
-lacks that line, or whose N is not the number of values it holds, is *incomplete* (a write cut
-short leaves a file that may still parse: 26 of 48 keys) and is never loaded. A complete file
-may hold fewer parameters than the stack flies (one written by hand, or by a stack with fewer):
-those keep their defaults. Every value must be a parameter this stack has, a number (not a
+Format: TOML, the header line ``# mavhil …``, one ``NAME = value`` a line in table order, then
+the end line ``# end: N parameters``, written last, N the number of lines above it. A file
+mavhil wrote (its header) that parses but lacks that line, or whose N is not the number of
+values it holds, is *incomplete* (a write cut short leaves a file that may still parse: 26 of
+48 keys) and is never loaded. A file written by hand (no such header) needs no end line; if it
+has one, its N is checked too. A complete file may hold fewer parameters than the stack flies
+(one written by hand, or by a stack with fewer): those keep their defaults. Every value must be a parameter this stack has, a number (not a
 boolean), finite and within its range (companion/params.py), or the whole file is refused: a
 file is checked through before any value of it is set, so it is never half loaded.
 
@@ -49,7 +50,8 @@ log = logging.getLogger(__name__)
 HEADER = "# mavhil companion parameters"
 #: the last line of a complete file; ``{n}`` the number of parameters in it
 END_LINE = "# end: {n} parameters"
-_END = re.compile(r"# end: (\d+) parameters")
+_END = re.compile(r"# end: (\d+) parameters?")
+_OURS = "# mavhil"  # how every file mavhil writes begins (HEADER; testbed/tune.py's)
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -179,6 +181,8 @@ class ParamFile:
     def _check_complete(text: str, data: dict, source: str) -> None:
         lines = [line.strip() for line in text.splitlines() if line.strip()]
         end = _END.fullmatch(lines[-1]) if lines else None
+        if end is None and lines and not lines[0].startswith(_OURS):
+            return  # written by hand: nothing says how long it should be
         if end is None:
             raise ConfigError(source, "end", f"no end line ({END_LINE.format(n='N')}): "
                                              f"incomplete, a write cut short?")

@@ -282,7 +282,7 @@ BAD_FILES = {
     "binary": (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe", "toml"),
     "not UTF-8": ("TPD_K_PH = 0.5 # caf\xe9\n".encode("latin-1"), "toml"),
     "not TOML": (b"TPD_K_PH: 0.5\n", "toml"),
-    "no end line": (b"TPD_K_PH = 0.5\n", "end"),
+    "no end line": (b"# mavhil companion parameters\nTPD_K_PH = 0.5\n", "end"),  # ours, cut
     "a wrong count": (b"TPD_K_PH = 0.5\nTPD_K_DH = 0.2\n# end: 3 parameters\n", "end"),
     "a string": (b'TPD_K_PH = "high"\n# end: 1 parameters\n', "TPD_K_PH"),
     "a boolean": (b"TPD_K_PH = true\n# end: 1 parameters\n", "TPD_K_PH"),
@@ -330,6 +330,25 @@ def test_a_complete_file_with_fewer_parameters_loads_and_the_rest_keep_their_def
     default = node.params.get("FS_GCS_TMO_S")
     assert ParamFile(path).load(node.params) == []
     assert node.params.get("TPD_K_PH") == 0.5 and node.params.get("FS_GCS_TMO_S") == default
+
+
+@pytest.mark.parametrize("text", ["TPD_K_PH = 0.5\n",  # by hand: no header, no end line
+                                  "TPD_K_PH = 0.5\n# end: 1 parameter\n"])  # or the singular
+def test_a_file_written_by_hand_needs_no_end_line(tmp_path, text):
+    path = tmp_path / "params.toml"
+    path.write_text(text)
+    node = _node()
+    assert ParamFile(path).load(node.params) == []
+    assert node.params.get("TPD_K_PH") == 0.5
+
+
+def test_a_file_mavhil_wrote_without_its_end_line_is_incomplete(tmp_path):
+    path = tmp_path / "params.toml"
+    path.write_text("# mavhil companion parameters\nTPD_K_PH = 0.5\n")
+    problems = ParamFile(path).load(_node().params)
+    assert "end: no end line" in problems[0], problems
+    path.write_text("TPD_K_PH = 0.5\nTPD_K_DH = 0.1\n# end: 1 parameters\n")  # by hand, wrong N
+    assert "says 1 parameters, holds 2" in ParamFile(path).load(_node().params)[0]
 
 
 def test_a_path_that_can_never_hold_the_file_is_refused_before_the_flight(tmp_path):

@@ -97,6 +97,16 @@ CASES = [
     ("latency", ("--sweep", "loss=0,0.1", "--unstable-rms", "inf"),
      "argument --unstable-rms: must be a finite"),
     ("latency", ("--sweep", "loss=0,0.1", "--plot", "{nofolder}"), "{nofolder}: plot: folder"),
+    # where the results go, checked before the work that makes them (nothing is flown)
+    ("log", ("{missing}", "--plot", "{nofolder}"), "{nofolder}: plot: folder"),
+    ("campaign", ("report", "{dir}", "--png", "{nofolder}"), "{nofolder}: png: folder"),
+    ("campaign", ("report", "{dir}", "--worst", "-1"), "--worst: worst: must be ≥ 0"),
+    ("tune", ("pi4-recovery", "--controller", "pid", "--out", "{nofolder}"),
+     "{nofolder}: out: folder"),
+    ("tune", ("pi4-recovery", "--controller", "pid", "--method", "Bogus"),
+     "--method: method: unknown method 'Bogus'; choose one of Nelder-Mead"),
+    ("tune", ("pi4-recovery", "--controller", "pid", "--workers", "0"),
+     "--workers: workers: must be ≥ 1"),
 ]
 
 
@@ -140,3 +150,26 @@ def test_a_bad_params_file_is_named_and_the_companion_flies_on_defaults(files, t
     assert lines[0].startswith(f"companion: {path}: toml: not a text file"), lines
     assert any("the defaults are in force" in line for line in lines), lines
     assert path.read_bytes() == raw
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly():
+    """``mavhil modes | head -1``: the pipe closed under the output is exit 141, as a shell
+    reports a filter a pipe ended, and no BrokenPipeError traceback."""
+    import subprocess
+    import sys
+    p = subprocess.Popen([sys.executable, "-m", "testbed.cli", "modes"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    p.stdout.close()
+    try:
+        err = p.stderr.read().decode()
+        assert p.wait(timeout=60) == 141, err
+    finally:
+        p.kill()
+        p.wait()
+    assert err == ""
+
+
+def test_a_chart_named_without_a_suffix_is_the_png_the_command_names(tmp_path):
+    from testbed.outputs import output_png
+    assert output_png(str(tmp_path / "review"), "plot") == str(tmp_path / "review.png")
+    assert output_png(str(tmp_path / "r.png"), "plot") == str(tmp_path / "r.png")

@@ -100,21 +100,23 @@ class FlightScreen(Screen):
     for the terminal's size. Flight keys live here so they do not fire on the parameter
     screen."""
 
+    # each letter in either case: the help and the footer write them as capitals, and a
+    # pilot with Caps Lock on (or Shift held) still flies
     BINDINGS = [
-        Binding("w,up", "pilot('w')", "Tilt", key_display="WASD"),
-        Binding("s,down", "pilot('s')", show=False),
-        Binding("a,left", "pilot('a')", show=False),
-        Binding("d,right", "pilot('d')", show=False),
-        Binding("q", "pilot('q')", "Yaw", key_display="Q/E"),
-        Binding("e", "pilot('e')", show=False),
-        Binding("r,pageup", "pilot('r')", "Thrust", key_display="R/F"),
-        Binding("f,pagedown", "pilot('f')", show=False),
+        Binding("w,W,up", "pilot('w')", "Tilt", key_display="WASD"),
+        Binding("s,S,down", "pilot('s')", show=False),
+        Binding("a,A,left", "pilot('a')", show=False),
+        Binding("d,D,right", "pilot('d')", show=False),
+        Binding("q,Q", "pilot('q')", "Yaw", key_display="Q/E"),
+        Binding("e,E", "pilot('e')", show=False),
+        Binding("r,R,pageup", "pilot('r')", "Thrust", key_display="R/F"),
+        Binding("f,F,pagedown", "pilot('f')", show=False),
         Binding("ctrl+a", "app.arm", "Arm"),
         Binding("ctrl+d", "app.disarm", "Disarm"),
-        Binding("t", "app.takeoff", "Take off"),
-        Binding("l", "app.land", "Land"),
-        Binding("m", "app.mode", "Mode"),
-        Binding("p", "app.params", "Params"),
+        Binding("t,T", "app.takeoff", "Take off"),
+        Binding("l,L", "app.land", "Land"),
+        Binding("m,M", "app.mode", "Mode"),
+        Binding("p,P", "app.params", "Params"),
     ]
 
     TITLES = {"attitude": "attitude", "pad": "sticks", "motors": "motors", "plots": "plots",

@@ -82,6 +82,16 @@ async def test_rate_limit_yaw_and_thrust_on_the_wire(peer):
         await until(pilot, lambda: last_mc(peer) == (0, 0, 150, 0), peer)
 
 
+async def test_the_flight_letters_work_in_capitals_too(peer):
+    """Shift or Caps Lock: R/F and WASD as the footer writes them."""
+    clock = ManualClock()
+    app = make_app(peer, clock)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("D", "D", "R", "R")
+        clock.advance(0.05)
+        await until(pilot, lambda: last_mc(peer) == (0, 200, 100, 0), peer)
+
+
 async def test_mouse_drag_on_pad(peer):
     clock = ManualClock()
     app = make_app(peer, clock)

@@ -299,12 +299,16 @@ class VehicleMessages:
                                            *t.omega_ff_b, self._thrust(out))]
 
     def _local_position_ned(self, mav, out) -> list:
+        """The position GLOBAL_POSITION_INT gives (:meth:`_position`: the estimate's, or the
+        GPS fix's horizontally), about the start; with neither, the altitude and climb only
+        (x, y and their speeds exactly 0, which a console reads as no horizontal position)."""
         if out is None:
             return []
         est = out.estimate
-        p = est.p_w or (0.0, 0.0, -(est.altitude or 0.0))
-        v = est.v_w or (0.0, 0.0, -(est.climb_rate or 0.0))
-        return [mav.local_position_ned_encode(wire.msec(est.t), *p, *v)]
+        pv = self._position(est)
+        if pv is None:
+            pv = (0.0, 0.0, -(est.altitude or 0.0)), (0.0, 0.0, -(est.climb_rate or 0.0))
+        return [mav.local_position_ned_encode(wire.msec(est.t), *pv[0], *pv[1])]
 
     def _servo_output_raw(self, mav, out) -> list:
         if out is None:

@@ -153,6 +153,12 @@ def test_position_altitude_and_hud_are_the_estimate_about_home(rig):
     assert (pos.vx, pos.vy) == (round(gps.v_w[0] * 100), round(gps.v_w[1] * 100))
     assert pos.hdg == wire.heading_cdeg(quat_to_euler(est.q_wb)[2])
     assert pos.time_boot_ms == wire.msec(est.t)
+    # LOCAL_POSITION_NED says the same about the start (it sent x = y = 0 with a fix: a
+    # console showed the vehicle parked at the start while VFR_HUD said 2.7 m/s)
+    (loc,) = of(request(rig, "LOCAL_POSITION_NED")[1], "LOCAL_POSITION_NED")
+    assert (loc.x, loc.y) == pytest.approx(gps.p_w[:2], abs=1e-5)
+    assert (loc.vx, loc.vy) == pytest.approx(gps.v_w[:2], abs=1e-5)
+    assert loc.z == pytest.approx(-est.altitude) and loc.vz == pytest.approx(-est.climb_rate)
     (alt,) = of(request(rig, "ALTITUDE")[1], "ALTITUDE")
     assert alt.altitude_relative == pytest.approx(est.altitude)
     assert alt.altitude_amsl == pytest.approx(HOME.alt_m + est.altitude)

@@ -179,8 +179,10 @@ def run(args: argparse.Namespace) -> int:
         node.vehicle.close()
         node.gcs.close()
     med, p99 = node.stats.compute_summary()
-    print(f"companion: {node.stats.frames} frames, {node.stats.setpoints} setpoints, "
-          f"compute median {med:.0f} µs p99 {p99:.0f} µs", file=sys.stderr)
+    compute = f"compute median {med:.0f} µs p99 {p99:.0f} µs" if node.stats.compute_us \
+        else "no sensor frame came"
+    print(f"companion: {node.stats.frames} frames, {node.stats.setpoints} setpoints, {compute}",
+          file=sys.stderr)
     refused = node.rejections.summary()
     print(f"companion: refused on the links: {refused or 'nothing'}", file=sys.stderr)
     return 0

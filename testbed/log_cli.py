@@ -44,6 +44,8 @@ def read_tlog(path: str | Path) -> list[tuple[float, object]]:
     from pymavlink import mavutil
 
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(str(path), "tlog", f"is a folder: give its tlogs ({path}/*.tlog)")
     if not path.is_file():
         raise ConfigError(str(path), "tlog", "no such tlog")
     try:

@@ -105,6 +105,8 @@ __all__ = ["add_arguments", "run", "Children", "companion_choice", "check_ports"
 EXIT_AT_ONCE = True
 HOST = "127.0.0.1"
 QGC_PORT = 14550  # where QGroundControl listens by default
+#: the links' UDP ports: the companion's vehicle link, the console, another ground station
+PORT_DEFAULTS = {"--vehicle-port": 14540, "--gcs-port": 14551, "--gcs-extra-port": QGC_PORT}
 STARTUP_S = 20.0  # s, at most, for the children's telemetry to reach the console
 LOG_LINES = 12  # a child's last log lines printed when it stops on an error
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -125,12 +127,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=flag_type(int, ge=0), default=0, metavar="N",
                    help="seed of the plant's random draws (sensor noise, radio), ≥ 0")
     port = flag_type(int)  # in range and each its own: check_ports
-    p.add_argument("--vehicle-port", type=port, default=14540, metavar="PORT",
+    p.add_argument("--vehicle-port", type=port, default=PORT_DEFAULTS["--vehicle-port"],
+                   metavar="PORT",
                    help="UDP port of the vehicle link (the companion listens), 1..65535")
-    p.add_argument("--gcs-port", type=port, default=14551, metavar="PORT",
+    p.add_argument("--gcs-port", type=port, default=PORT_DEFAULTS["--gcs-port"], metavar="PORT",
                    help="UDP port of the console (it listens; the companion sends to it), "
                         "1..65535")
-    p.add_argument("--gcs-extra-port", type=port, default=14550, metavar="PORT",
+    p.add_argument("--gcs-extra-port", type=port, default=PORT_DEFAULTS["--gcs-extra-port"],
+                   metavar="PORT",
                    help="UDP port the companion also sends its telemetry to, for another "
                         "ground station: QGroundControl listens on 14550 by default, MAVProxy "
                         "with --master=udpin:127.0.0.1:PORT (0: none)")
@@ -358,8 +362,12 @@ def check_ports(args: argparse.Namespace) -> None:
         if not low <= port <= 65535:
             raise ConfigError(flag, key, f"must be a UDP port in {low}..65535, got {port}")
         if port in seen:
+            # `--vehicle-port 14551` meets the console's default: say so, or the message
+            # blames a flag that was never given
+            note = f" ({port} is {flag}'s default: give {flag} another)" \
+                if port == PORT_DEFAULTS[flag] else ""
             raise ConfigError(flag, key, f"{port} is the {seen[port]} already; each link "
-                                         f"needs a port of its own")
+                                         f"needs a port of its own{note}")
         if port:
             seen[port] = flag
 

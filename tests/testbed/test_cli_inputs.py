@@ -78,6 +78,7 @@ CASES = [
     ("up", ("--baud", "-1", *PORTS), "argument --baud: must be within"),
     ("up", ("--seed", "-1", *PORTS), "argument --seed: must be ≥ 0"),
     ("up", ("--vehicle-port", "70000"), "--vehicle-port: vehicle_port: must be a UDP port"),
+    ("up", ("--vehicle-port", "14551"), "(14551 is --gcs-port's default: give --gcs-port"),
     ("up", ("--gcs-port", "nan"), "argument --gcs-port: must be an integer"),
     ("up", ("--sitl-arg=--rate=1e9", *PORTS), "--rate: rate: must be ≤ 1000 Hz"),
     ("up", ("--sitl-arg=--no-such-flag", *PORTS), "unrecognized arguments: --no-such-flag"),
@@ -99,6 +100,7 @@ CASES = [
     ("latency", ("--sweep", "loss=0,0.1", "--plot", "{nofolder}"), "{nofolder}: plot: folder"),
     # where the results go, checked before the work that makes them (nothing is flown)
     ("log", ("{missing}", "--plot", "{nofolder}"), "{nofolder}: plot: folder"),
+    ("log", ("{dir}",), "{dir}: tlog: is a folder: give its tlogs ({dir}/*.tlog)"),
     ("campaign", ("report", "{dir}", "--png", "{nofolder}"), "{nofolder}: png: folder"),
     ("campaign", ("report", "{dir}", "--worst", "-1"), "--worst: worst: must be ≥ 0"),
     ("tune", ("pi4-recovery", "--controller", "pid", "--out", "{nofolder}"),

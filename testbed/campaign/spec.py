@@ -372,6 +372,14 @@ def _check_family(fam: Family, t: Table) -> None:
     that reads (the other axes at their first value), so that a wrong axis is named before
     anything flies; an error names the axis and its value."""
     first = {a.name: _first(a.kind) for a in fam.axes}
+    for axis in fam.axes:  # each alone first: a wrong one is named, not the first checked
+        data = apply_overrides(fam.data, _overrides((axis,), first, fam.seeds[0]), axis.field)
+        try:
+            parse_scenario(data, fam.source, fam.stem)
+        except ConfigError as exc:
+            hint = f"not an axis name ({', '.join(ALIASES)}) nor a scenario field: " \
+                if "unknown key" in exc.problem else ""
+            raise ConfigError(t.source, axis.field, f"{hint}{exc}") from None
     for axis in fam.axes:
         k = axis.kind
         values = k.values if isinstance(k, (Grid, Choice)) else \

@@ -83,6 +83,11 @@ def test_the_command_of_a_flight_sets_exactly_its_scenario(tmp_path, monkeypatch
     ("[axes]\ncontroller = ['magic']\n[[family]]\nname = 'a'\nscenario = 'hover.toml'\n",
      "axes.controller"),
     ("[axes]\nseed = [1, 2]\n[[family]]\nname = 'a'\nscenario = 'hover.toml'\n", "axes.seed"),
+    # a family's wrong axis is named, not the campaign's first axis it was checked with
+    ("[axes]\ncontroller = ['pid']\n[[family]]\nname = 'a'\nscenario = 'hover.toml'\n"
+     "[family.axes]\nlatency = [20.0]\n", "family[0].axes.latency"),
+    ("[axes]\ncontroller = ['pid']\n[[family]]\nname = 'a'\nscenario = 'hover.toml'\n"
+     "[family.axes]\n\"link.up.latncy_ms\" = [20.0]\n", "family[0].axes.link.up.latncy_ms"),
     ("[axes]\nlatency_ms = [20.0]\nlink.up.latency_ms = [30.0]\n"
      "[[family]]\nname = 'a'\nscenario = 'hover.toml'\n", "axes.link.up.latency_ms"),
     ("seeds = 0\n[[family]]\nname = 'a'\nscenario = 'hover.toml'\n", "seeds"),

@@ -25,6 +25,14 @@ or the plant's and the companion's vehicle link) and returns a :class:`Review`:
 
 It also keeps the series a plot needs (``Review.series``, name → list of (t, value)), the
 times relative to the first message. Pure: no file, no clock.
+
+Times are the vehicle's: a tlog stamps each packet with the wall clock it arrived at, which is
+the flight's only in real time; a lockstep flight (``mavhil fly --tlog``) flies 12 s in 0.7 s
+of wall time. So the vehicle's own message times (``time_boot_ms`` of system 1, the plant's
+HIGHRES_IMU and the companion's HIL_ACTUATOR_CONTROLS ``time_usec``: plant time) set the
+clock, anchored where the first one arrives, and a message without one is placed the wall
+time after the last; a vehicle clock that goes back by more than a second (a new plant) is
+anchored afresh, so times never go back.
 """
 
 from __future__ import annotations
@@ -101,6 +109,9 @@ class _Reader:
         self.r = Review()
         self.t0: float | None = None
         self.t_last = 0.0
+        self.wall_last = 0.0
+        self.anchor: tuple[float, float] | None = None  # (vehicle time, review time) there
+        self.vehicle_last = -math.inf
         self.seq: dict[tuple[int, int], SenderStats] = {}
         self.state: tuple[bool, str] | None = None
         self.state_t = 0.0
@@ -116,7 +127,7 @@ class _Reader:
             return
         if self.t0 is None:
             self.t0 = t
-        t -= self.t0
+        t = self._time(t - self.t0, msg)
         self.t_last = t
         self.r.messages += 1
         self.kinds.add(kind)
@@ -125,6 +136,19 @@ class _Reader:
         handler = getattr(self, "_" + kind, None)
         if handler is not None:
             handler(t, msg)
+
+    def _time(self, wall: float, msg: Any) -> float:
+        """s on the vehicle's clock from the first message (module docstring)."""
+        v = _vehicle_time(msg)
+        if v is None:
+            t = self.t_last + max(0.0, wall - self.wall_last)
+        else:
+            if self.anchor is None or v < self.vehicle_last - 1.0:
+                self.anchor = (v, self.t_last + max(0.0, wall - self.wall_last))
+            self.vehicle_last = v
+            t = max(self.t_last, self.anchor[1] + v - self.anchor[0])
+        self.wall_last = wall
+        return t
 
     def _point(self, name: str, t: float, value: float) -> None:
         if value is not None and math.isfinite(value):
@@ -279,6 +303,21 @@ class _Reader:
             r.latency_ms = {"p50": _pct(self.latency, 0.5), "p99": _pct(self.latency, 0.99),
                             "max": max(self.latency)}
         return r
+
+
+_PLANT_USEC = ("HIGHRES_IMU", "HIL_ACTUATOR_CONTROLS")
+
+
+def _vehicle_time(msg: Any) -> float | None:
+    """s, the plant time a message of the vehicle's system (1) carries, or None."""
+    if msg.get_srcSystem() != 1:
+        return None
+    ms = getattr(msg, "time_boot_ms", None)
+    if isinstance(ms, int):
+        return ms * 1e-3
+    if msg.get_type() in _PLANT_USEC:
+        return msg.time_usec * 1e-6
+    return None
 
 
 def review(messages: Iterable[tuple[float, Any]]) -> Review:

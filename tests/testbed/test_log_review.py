@@ -22,14 +22,16 @@ ALT_HOLD, ATTITUDE = CUSTOM_MODE[Mode.ALT_HOLD], CUSTOM_MODE[Mode.ATTITUDE]
 class TlogWriter:
     """Writes a tlog: each packet after its big-endian µs timestamp."""
 
-    def __init__(self, path, sysid=1, compid=1):
+    def __init__(self, path, sysid=1, compid=1, wall_scale=1.0):
         self.f = open(path, "wb")
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.t0 = 1_700_000_000.0
+        self.wall_scale = wall_scale  # wall s per flight s: 1 in real time, less in lockstep
 
     def put(self, t: float, name: str, *args) -> None:
         msg = getattr(self.mav, name + "_encode")(*args)
-        self.f.write(struct.pack(">Q", int((self.t0 + t) * 1e6)) + msg.pack(self.mav))
+        wall = self.t0 + self.wall_scale * t
+        self.f.write(struct.pack(">Q", int(wall * 1e6)) + msg.pack(self.mav))
         self.mav.seq = (self.mav.seq + 1) % 256
 
     def skip(self, n: int) -> None:
@@ -43,10 +45,10 @@ def beat(w, t, armed, mode):
     w.put(t, "heartbeat", 2, 12, 1 | (128 if armed else 0), mode, 4)
 
 
-def flight_tlog(path):
+def flight_tlog(path, wall_scale=1.0):
     """Disarmed, take-off in ALT_HOLD to 2 m tilting 10°, ATTITUDE, a GCS failsafe, a 5 m/s
     fall, disarmed; two packets lost; the companion's loop latency 40–48 ms."""
-    w = TlogWriter(path)
+    w = TlogWriter(path, wall_scale=wall_scale)
     beat(w, 0.0, False, ALT_HOLD)
     t = 0.0
     for k in range(200):  # 20 s at 10 Hz
@@ -91,6 +93,22 @@ def test_a_flight_reviewed(tmp_path):
                  "crashes 1; max tilt airborne 10.0°", "median 44.0 ms",
                  "GCS link lost: level, hold altitude", "2 lost"):
         assert line in text, line
+
+
+def test_a_lockstep_flight_is_reviewed_on_the_vehicles_clock(tmp_path):
+    """The same flight flown 17× faster than real time (a lockstep flight's tlog: the wall
+    clock stamps 20.9 s of flight over 1.2 s): times, rates and speeds are the flight's."""
+    path = tmp_path / "lockstep.tlog"
+    flight_tlog(path, wall_scale=1 / 17)
+    r = review(read_tlog(path))
+    # the lone heartbeat before the first timed message is placed by the wall clock (1/17 s
+    # before it, not 1 s), everything after it on the vehicle's
+    off = 1.0 - 1 / 17
+    assert r.duration_s == pytest.approx(20.9 - off, abs=0.01)
+    assert r.arms == [pytest.approx(2.0 - off, abs=0.1)]
+    assert r.disarms == [pytest.approx(17.0 - off, abs=0.1)]
+    assert r.crashes[0]["speed"] == pytest.approx(5.2)  # not 17 × 5.2
+    assert [e["kind"] for e in r.events] == ["takeoff", "crash"]
 
 
 def test_mavhil_log_prints_plots_and_speaks_json(tmp_path):

@@ -477,6 +477,8 @@ class TelemetryModel:
         mode = self.mode_names.get(msg.custom_mode, f"MODE {msg.custom_mode}")
         if self._gap is not None:
             self._after_gap(armed, mode, now)
+        if armed and not self.armed and self.have_heartbeat:
+            self.last_reason = None  # why it last disarmed: no longer the news once re-armed
         if armed != self.armed or mode != self.mode or not self.have_heartbeat \
                 or msg.system_status != self.system_status:
             self.armed, self.mode, self.custom_mode = armed, mode, msg.custom_mode

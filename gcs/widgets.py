@@ -24,6 +24,7 @@ from textual.widget import Widget
 
 from gcs.pilot import DETENT, PilotInput
 from gcs.telemetry import TelemetryModel
+from mavhil.contract import Mode
 
 __all__ = [
     "ModelWidget",
@@ -333,17 +334,19 @@ def attitude_figures(m: TelemetryModel, now: float) -> list[tuple[str, str, str]
     """(label, value, style) of the attitude panel's figures, most needed first (a short
     panel keeps the top ones): attitude, altitude and its target, climb, battery (charge,
     ``≈`` when estimated from the voltage, and time left), then the position, velocity and
-    ground speed when there is a position estimate."""
-    heading = (m.yaw * DEG) % 360.0
+    ground speed when there is a position estimate. The altitude target only in the modes that
+    hold one (ATTITUDE flies the pilot's thrust); headings 0–359°."""
+    heading = round(m.yaw * DEG) % 360
     pct = "—" if m.battery_pct is None else \
         f"{'≈' if m.battery_estimated else ''}{m.battery_pct:.0f}"
     low = m.battery_pct is not None and m.battery_pct < 20
-    yaw_t = "" if m.target_yaw is None else f" tgt {(m.target_yaw * DEG) % 360:4.0f}°"
+    yaw_t = "" if m.target_yaw is None else f" tgt {round(m.target_yaw * DEG) % 360:4d}°"
+    alt_t = None if m.mode == Mode.ATTITUDE.name else m.altitude_target
     lines = [
         ("roll ", f"{m.roll * DEG:6.1f}° tgt {_fmt(m.target_roll, '6.1f', DEG):>6}°", ""),
         ("pitch", f"{m.pitch * DEG:6.1f}° tgt {_fmt(m.target_pitch, '6.1f', DEG):>6}°", ""),
-        ("HDG  ", f"{heading:5.0f}° {_compass(heading):<2}{yaw_t}", ""),
-        ("ALT  ", f"{_fmt(m.altitude, '6.2f')} m tgt {_fmt(m.altitude_target, '5.2f')} m", ""),
+        ("HDG  ", f"{heading:5d}° {_compass(heading):<2}{yaw_t}", ""),
+        ("ALT  ", f"{_fmt(m.altitude, '6.2f')} m tgt {_fmt(alt_t, '5.2f')} m", ""),
         ("CLIMB", f"{_fmt(m.climb, '+6.2f')} m/s", ""),
         ("BATT ", f"{_fmt(m.voltage, '5.2f')} V {pct} %{_duration(m.battery_time_left_s)}",
          "bold red" if low else ""),

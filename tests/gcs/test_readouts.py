@@ -134,3 +134,29 @@ def test_landed_state_and_system_status(feed):
     assert m.landed_text == "in air"
     m.update(feed.make("heartbeat", 2, 12, 128 | 1, 2, 5), 0.0)
     assert m.state_word == "CRITICAL"
+
+
+def test_re_arming_clears_the_last_disarms_reason(feed):
+    """The reason the vehicle last disarmed is the news until it is armed again."""
+    m = TelemetryModel()
+    m.update(feed.make("heartbeat", 2, 12, 1, 2, 4), 0.0)  # disarmed
+    m.update(feed.make("statustext", 2, b"Crash: disarmed"), 0.5)
+    assert m.last_reason.text == "Crash: disarmed"
+    m.update(feed.make("heartbeat", 2, 12, 128 | 1, 2, 4), 1.0)  # armed
+    assert m.last_reason is None
+    m.update(feed.make("statustext", 2, b"GCS link lost: level, hold altitude"), 2.0)
+    assert m.last_reason.text.startswith("GCS link lost")  # one while armed is kept
+
+
+def test_the_altitude_target_shows_only_in_a_mode_that_holds_one_and_heading_is_0_to_359(feed):
+    from gcs.widgets import attitude_figures
+    from mavhil.contract import CUSTOM_MODE, Mode
+    m = TelemetryModel()
+    m.update(feed.make("heartbeat", 2, 12, 128 | 1, CUSTOM_MODE[Mode.ALT_HOLD], 4), 0.0)
+    m.update(feed.make("named_value_float", 0, b"alt_sp", 1.5), 0.0)
+    m.update(feed.make("attitude", 0, 0.0, 0.0, math.radians(359.7), 0, 0, 0), 0.0)
+    rows = {label.strip(): value for label, value, _ in attitude_figures(m, 0.0)}
+    assert "tgt  1.50 m" in rows["ALT"] and rows["HDG"].startswith("    0° N")
+    m.update(feed.make("heartbeat", 2, 12, 128 | 1, CUSTOM_MODE[Mode.ATTITUDE], 4), 0.1)
+    rows = {label.strip(): value for label, value, _ in attitude_figures(m, 0.1)}
+    assert rows["ALT"].endswith("tgt — m"), rows["ALT"]

@@ -128,6 +128,7 @@ class FlightScreen(Screen):
         super().__init__()
         self.layout_name = ""
         self.drawn: list = []
+        self.too_small = False
 
     def compose(self) -> ComposeResult:
         app: GcsApp = self.app  # type: ignore[assignment]
@@ -160,6 +161,17 @@ class FlightScreen(Screen):
 
     def on_mount(self) -> None:
         self._collect()
+        self._say_if_too_small()
+
+    def _say_if_too_small(self) -> None:
+        """Below 80 × 24 the panels overlap: say so once each time the terminal gets there."""
+        w, h = self.app.size
+        small = w < MIN_SIZE[0] or h < MIN_SIZE[1]
+        if small and not self.too_small:
+            self.app.notify(f"The terminal is {w} × {h}: the console needs {MIN_SIZE[0]} × "
+                            f"{MIN_SIZE[1]}, and its panels overlap below that.",
+                            severity="warning", timeout=8)
+        self.too_small = small
 
     def _collect(self) -> None:
         """The widgets the tick draws, after each compose."""
@@ -172,6 +184,7 @@ class FlightScreen(Screen):
                 w.border_title = title
 
     async def on_resize(self, event: events.Resize) -> None:
+        self._say_if_too_small()
         if layout_for(*self.app.size) != self.layout_name:
             estop = self.banner.estop if self.pad is not None else False
             self.pad = None  # the tick draws nothing until the new layout is up

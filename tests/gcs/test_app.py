@@ -92,6 +92,21 @@ async def test_the_flight_letters_work_in_capitals_too(peer):
         await until(pilot, lambda: last_mc(peer) == (0, 200, 100, 0), peer)
 
 
+async def test_a_terminal_smaller_than_80_by_24_is_told_so(peer):
+    app = make_app(peer, ManualClock())
+    told = []
+    app.notify = lambda message, **kw: told.append(message)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause()
+        assert told == []
+        await pilot.resize_terminal(70, 20)
+        await pilot.pause()
+        assert any("is 70 × 20: the console needs 80 × 24" in m for m in told), told
+        await pilot.resize_terminal(72, 20)  # still too small: said once
+        await pilot.pause()
+        assert len(told) == 1
+
+
 async def test_mouse_drag_on_pad(peer):
     clock = ManualClock()
     app = make_app(peer, clock)

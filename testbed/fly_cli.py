@@ -50,8 +50,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.list:
-        for name in bundled_scenarios():
-            sc = load_scenario(name)
+        scenarios = [(name, load_scenario(name)) for name in bundled_scenarios()]
+        if args.json:  # one object: name → duration, description, airframe, law, estimator
+            print(json.dumps({name: {"duration_s": sc.duration_s, "description": sc.description,
+                                     "airframe": sc.vehicle.airframe,
+                                     "controller": sc.companion.controller,
+                                     "estimator": sc.companion.estimator}
+                              for name, sc in scenarios}))
+            return 0
+        for name, sc in scenarios:
             print(f"{name:<24} {sc.duration_s:>5g} s  {sc.description}")
         return 0
     if not args.scenario:

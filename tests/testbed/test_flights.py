@@ -208,6 +208,10 @@ def test_fly_list_names_the_bundled_scenarios(capsys):
     for name in bundled_scenarios():
         assert name in out
     assert scenario_path("pi4-recovery").exists()
+    assert main(["fly", "--list", "--json"]) == 0
+    listed = json.loads(capsys.readouterr().out)
+    assert sorted(listed) == bundled_scenarios()
+    assert listed["pi4-recovery"]["estimator"] == "ahrs" and listed["pi4-recovery"]["duration_s"] > 0
 
 
 def test_to_jsonable_turns_nan_into_null():

@@ -38,6 +38,9 @@ __all__ = ["ParamScreen", "FilePrompt", "Modal", "COLUMNS"]
 #: the echo of a PARAM_SET beside the value
 COLUMNS = (("name", "name", 16), ("value", "value", 9), ("mod", "", 1), ("state", "echo", 14),
            ("unit", "unit", 6), ("range", "range", 11), ("default", "default", 7))
+#: the range column's bounds: 3 significant digits fit its 11 cells (0.0126…5.26), where
+#: 6 cut the upper bound off at 80 columns (0.012636…5.)
+RANGE_DIGITS = ".3g"
 KEYS = (("esc", "back"), ("enter", "edit/send"), ("/", "search"), ("^s", "save"),
         ("^o", "load"), ("^r", "reload"))
 
@@ -230,7 +233,7 @@ class ParamScreen(Screen):
         value = f"{p.value:g}" if math.isfinite(p.value) else "?"
         mod = Text("●", style="bold #ffd000") if self._modified(p) else Text("")
         return (Text(p.name), Text(value, style="bold" if mod else ""), mod, state,
-                Text(m.unit), Text(m.range_text()), Text(_g(m.default)))
+                Text(m.unit), Text(m.range_text(RANGE_DIGITS)), Text(_g(m.default)))
 
     def _describe(self, name: str) -> Text:
         m = self.meta.get(name)

@@ -56,11 +56,12 @@ class ParamMeta:
     default: float | None = None
     description: str = ""
 
-    def range_text(self) -> str:
+    def range_text(self, spec: str = "g") -> str:
+        """``lo…hi``, each bound formatted by ``spec`` (the screen's column: ``.3g``)."""
         if self.lo is None and self.hi is None:
             return ""
-        lo = "−∞" if self.lo is None else f"{self.lo:g}"
-        hi = "∞" if self.hi is None else f"{self.hi:g}"
+        lo = "−∞" if self.lo is None else format(self.lo, spec)
+        hi = "∞" if self.hi is None else format(self.hi, spec)
         return f"{lo}…{hi}"
 
 

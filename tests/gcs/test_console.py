@@ -195,7 +195,8 @@ async def test_a_value_that_fails_the_check_is_never_sent(peer, typed, why):
 
 async def test_units_ranges_defaults_and_the_modified_marker(peer):
     meta = {"ATT_KP": ParamMeta(unit="1/s", lo=0.0, hi=10.0, default=4.5),
-            "ATT_KD": ParamMeta(unit="s", lo=0.0, hi=2.0, default=0.1)}
+            "ATT_KD": ParamMeta(unit="s", lo=0.0, hi=2.0, default=0.1),
+            "ALT_KP": ParamMeta(unit="1/s", lo=0.0126362, hi=5.2631, default=1.0)}
     app = make_app(peer, param_meta=meta)
     async with app.run_test(size=SIZE) as pilot:
         await open_params(pilot, app, peer)
@@ -204,6 +205,9 @@ async def test_units_ranges_defaults_and_the_modified_marker(peer):
         assert "1/s" in rows["ATT_KP"] and "0…10" in rows["ATT_KP"] and "●" not in rows["ATT_KP"]
         assert "0…2" in rows["ATT_KD"] and "●" in rows["ATT_KD"]  # 0.2, default 0.1
         assert "1 changed from default" in screen_text(app)
+        rows = {line.split()[0]: line for line in screen_text(app).splitlines()
+                if line.strip().startswith("ALT_")}
+        assert "0.0126…5.26" in rows["ALT_KP"]  # whole in its column (6 digits were cut off)
 
 
 async def test_save_and_load_a_parameter_file(peer, tmp_path):

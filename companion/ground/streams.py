@@ -163,7 +163,10 @@ class _Stream:
         """Due at frame time ``t``; if so, the next time it is due is moved on."""
         if self.interval is None:
             return False
-        if self.due_t is None:  # started, or its interval changed: first one interval on
+        # started, or its interval changed: first one interval on; and so when the clock went
+        # back past the last send (a new plant starts at 0: its streams waited until the new
+        # clock passed the old one's time, 15-64 s of no attitude on the ground station)
+        if self.due_t is None or t < self.due_t - self.interval - self.phase - TOLERANCE_S:
             self.due_t = t + self.interval + self.phase
         if t < self.due_t - TOLERANCE_S:
             return False

@@ -566,3 +566,14 @@ def test_a_long_statustext_arrives_in_chunks_and_is_put_back_together(rig):
     assert (chunks[-1].id, chunks[-1].text) == (0, "short")
     asm = wire.StatustextAssembler()
     assert [t for m in chunks if (t := asm.feed(m))] == [text, "short"]
+
+
+def test_a_clock_that_goes_back_restarts_the_streams_at_once():
+    """A new plant's clock starts at 0: each stream is due again one interval on, not once the
+    new clock passes the time the old one had reached."""
+    from companion.ground.streams import StreamSpec, _Stream
+    st = _Stream(StreamSpec("ATTITUDE", 10.0, "EXTRA1"), 0.1, 0.0)
+    sent = [t for t in (k * 0.02 for k in range(3000)) if st.due(t)]  # 60 s of frames
+    assert len(sent) == pytest.approx(600, abs=2)
+    after = [t for t in (k * 0.02 for k in range(50)) if st.due(t)]  # the new clock's first 1 s
+    assert len(after) >= 9 and after[0] <= 0.12

@@ -78,7 +78,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mode-numbers", choices=MODE_NUMBERINGS, default=S,
                    help="the HEARTBEAT custom_mode numbers the GCS links speak: arducopter, "
                         "as pymavlink, MAVProxy and QGC's generic plugin name them; px4, as "
-                        "MAVSDK reads them (default arducopter; README: Flight modes)")
+                        "MAVSDK reads them (default arducopter; README: Another ground station)")
     p.add_argument("--airframe", default=S, metavar="NAME", help="airframe preset or TOML file")
     p.add_argument("--estimator", default=S, metavar="NAME",
                    help=f"state estimator: {', '.join(registry.estimator_names())}, an installed "

@@ -174,6 +174,7 @@ class NavEkfConfig:
     p0_baro: float = 0.15  # m, the barometer offset's spread at the start: one sample's noise
     p0_gps_hgt: float = 1.0  # m, the GPS height error's spread at the start
     realign_s: float = 1.0  # s of continuous rejection (unaccelerated) before re-levelling
+    height_reset_s: float = 2.0  # s of the barometer rejected before the height is reset to it
     realign_deg: float = 10.0  # deg; two velocity matches this far off re-align the attitude
     gps_baseline: float = 1.0  # s, the velocity-matching window
     gravity: float = GRAVITY
@@ -212,6 +213,8 @@ class NavEkf:
         self._gps_ok_t = -math.inf
         self._good_s = 0.0
         self._bad_s = 0.0
+        self._baro_bad_s = 0.0
+        self._height_resets = 0
         self._realigned = 0
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
         self._far_match = False  # the last velocity match was realign_deg off
@@ -339,6 +342,7 @@ class NavEkf:
                 self._rejected += 1
         # barometer, the height reference
         b = frame.baro
+        baro_block = None
         if b is not None:
             hb = self._baro.height(b.pressure)
             if hb is not None:
@@ -346,6 +350,7 @@ class NavEkf:
                 H[0, 2] = -1.0
                 H[0, BB] = 1.0
                 hb -= c.p0[2]
+                baro_block = len(blocks), hb
                 blocks.append((np.array([hb]), H,
                                np.array([-x[2] + x[BB]]), np.array([[c.baro_noise ** 2]]),
                                self._gates[1], False))
@@ -391,6 +396,8 @@ class NavEkf:
         ok = self._fuse(blocks)
         if gps_block is not None and ok[gps_block]:
             self._gps_ok_t = frame.t
+        if baro_block is not None:
+            self._height_watch(ok[baro_block[0]], baro_block[1], dt)
         self._good_s = self._good_s + dt if all(ok) else 0.0
         # Sustained rejection of the motion measurements (drag, GPS), or an accelerometer that
         # points 20° away from the estimated "up" while ‖f‖ ≈ g (no multirotor manoeuvre can do
@@ -413,6 +420,35 @@ class NavEkf:
         if gps is not None:
             self._velocity_match(gps, m)
         return self.estimate()
+
+    def _height_watch(self, fused: bool, hb: float, dt: float) -> None:
+        """The barometer rejected for ``height_reset_s`` on end: the height and the climb are
+        off by more than the gate lets the barometer say (a crash's impact, between two IMU
+        samples, left 3 m/s of climb in the state, and with P small every later reading was
+        gated out while the height ran away at 3 m/s). Reset them to the barometer's height
+        and no climb, with their spread, as PX4's EKF2 resets its height to the reference
+        after a fusion timeout."""
+        self._baro_bad_s = 0.0 if fused else self._baro_bad_s + dt
+        if self._baro_bad_s < self.config.height_reset_s:
+            return
+        c = self.config
+        x = self.x.copy()
+        x[2] = x[BB] - hb
+        x[5] = 0.0
+        P = self._ekf.P
+        for i in (2, 5):
+            P[i, :] = 0.0
+            P[:, i] = 0.0
+        P[2, 2] = c.baro_noise ** 2
+        P[5, 5] = c.p0_vel ** 2
+        self._ekf.P = P
+        self._set_x(x)
+        self._baro_bad_s = 0.0
+        self._height_resets += 1
+
+    @property
+    def height_resets(self) -> int:
+        return self._height_resets
 
     def _velocity_match(self, gps, m_b) -> None:
         """Re-align on two GPS velocity matches in a row far off the estimate (module

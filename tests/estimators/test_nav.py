@@ -200,3 +200,24 @@ def test_the_drag_measurement_is_the_airframes_drag_at_hover(name):
         model = -(c.drag_c + c.drag_c2 * u) * u
         assert plant[0] / af.mass == pytest.approx(model, rel=0.01)
         assert plant[1] / af.mass == pytest.approx(-model, rel=0.01)
+
+
+def test_a_height_the_barometer_is_locked_out_of_is_reset_to_it():
+    """A crash's impact, between two IMU samples, leaves metres a second of climb in the state;
+    with P small the barometer is then gated out for good and the height runs away (after a
+    kill at 2 m: 3 m/s, 566 m in 3 min). Rejected for ``height_reset_s``, the height and the
+    climb are reset to the barometer's, and the estimate holds from there."""
+    frames, truth = fly(12.0, hover_profile, Noise(), seed=4)
+    est = make(truth)
+    for fr in frames[:250]:  # 5 s: converged
+        est.update(fr, 0.02)
+    x = est.x.copy()
+    x[5] += 3.0  # the impact's missed deceleration
+    est._ekf.P[5, 5] = est._ekf.P[2, 2] = 1e-6  # a confident filter
+    est._set_x(x)
+    errs = []
+    for fr, tr in zip(frames[250:], truth[250:]):
+        e = est.update(fr, 0.02)
+        errs.append(abs(e.p_w[2] - tr.p_w[2]))
+    assert est.height_resets == 1
+    assert max(errs) < 9.0 and max(errs[-100:]) < 0.5  # reset within ~2 s, held after it

@@ -31,6 +31,9 @@ from testbed.outputs import output_png
 
 __all__ = ["add_arguments", "run", "results_folder", "choose_flights"]
 
+#: the report chart's axes by default (a campaign without one of them draws it as one level)
+CHART_AXES = {"x": "controller", "y": "airframe"}
+
 DEFAULT_ROOT = Path("campaign-results")
 
 
@@ -53,8 +56,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch", type=int, default=25, metavar="N",
                    help="write the results every N flights (and every 5 s)")
     p.add_argument("--png", metavar="FILE", default=None, help="report: draw the chart here")
-    p.add_argument("--x", default="controller", metavar="AXIS", help="report: the chart's x")
-    p.add_argument("--y", default="airframe", metavar="AXIS", help="report: the chart's y")
+    p.add_argument("--x", default=CHART_AXES["x"], metavar="AXIS", help="report: the chart's x")
+    p.add_argument("--y", default=CHART_AXES["y"], metavar="AXIS", help="report: the chart's y")
     p.add_argument("--worst", type=int, default=10, metavar="N",
                    help="report: the N worst flights")
     p.add_argument("--json", action="store_true", help="report: the figures as JSON")
@@ -161,8 +164,8 @@ def _report(args: argparse.Namespace) -> int:
         if len(rows) != len(wanted) and not args.json:
             print(f"{len(rows)} of the campaign's {len(wanted)} flights are recorded")
     if args.png:
-        for flag in ("x", "y"):
-            if getattr(args, flag) not in axis_names(rows):
+        for flag in ("x", "y"):  # an axis asked for; the default may be one the flights lack
+            if getattr(args, flag) not in (*axis_names(rows), CHART_AXES[flag]):
                 raise ConfigError(f"--{flag}", flag, f"no such axis: {getattr(args, flag)!r}; "
                                                      f"choose one of {', '.join(axis_names(rows))}")
         draw(rows, args.png, args.x, args.y)

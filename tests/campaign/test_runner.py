@@ -163,7 +163,7 @@ def test_the_cli_flies_on_an_existing_scheduler_and_reports(tmp_path, capsys):
     assert main(["campaign", "report", str(results), "--png", str(tmp_path / "no.png"),
                  "--x", "latncy_ms"]) == 2
     err = capsys.readouterr().err
-    assert "--x: x: no such axis: 'latncy_ms'; choose one of family, latency_ms" in err
+    assert "--x: x: no such axis: 'latncy_ms'; choose one of family, controller, latency_ms" in err
     assert not (tmp_path / "no.png").exists()
     assert main(["campaign", "report", str(results), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)

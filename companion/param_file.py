@@ -7,9 +7,10 @@ mavhil wrote (its header) that parses but lacks that line, or whose N is not the
 values it holds, is *incomplete* (a write cut short leaves a file that may still parse: 26 of
 48 keys) and is never loaded. A file written by hand (no such header) needs no end line; if it
 has one, its N is checked too. A complete file may hold fewer parameters than the stack flies
-(one written by hand, or by a stack with fewer): those keep their defaults. Every value must be a parameter this stack has, a number (not a
-boolean), finite and within its range (companion/params.py), or the whole file is refused: a
-file is checked through before any value of it is set, so it is never half loaded.
+(one written by hand, or by a stack with fewer): those keep their defaults. Every value must
+be a parameter this stack has, a number (not a boolean), finite and within its range
+(companion/params.py), or the whole file is refused: a file is checked through before any
+value of it is set, so it is never half loaded.
 
 Saving (:meth:`ParamFile.save`): the text goes to a temporary file in the same folder, flushed
 and fsynced, renamed over the file (``os.replace``: a reader sees the old file or the new one,

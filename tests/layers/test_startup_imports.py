@@ -15,7 +15,8 @@ import sys
 import pytest
 
 HEAVY = ("scipy", "filterpy", "numba", "textual", "matplotlib")
-HELP = "from testbed.cli import main\ntry:\n    main(['companion', '--help'])\nexcept SystemExit:\n    pass"
+HELP = ("from testbed.cli import main\ntry:\n    main(['companion', '--help'])\n"
+        "except SystemExit:\n    pass")
 
 
 def loaded_after(code: str, heavy=HEAVY) -> list[str]:

@@ -211,7 +211,8 @@ def test_fly_list_names_the_bundled_scenarios(capsys):
     assert main(["fly", "--list", "--json"]) == 0
     listed = json.loads(capsys.readouterr().out)
     assert sorted(listed) == bundled_scenarios()
-    assert listed["pi4-recovery"]["estimator"] == "ahrs" and listed["pi4-recovery"]["duration_s"] > 0
+    pi4 = listed["pi4-recovery"]
+    assert pi4["estimator"] == "ahrs" and pi4["duration_s"] > 0
 
 
 def test_to_jsonable_turns_nan_into_null():

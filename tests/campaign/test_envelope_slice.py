@@ -23,11 +23,10 @@ ENVELOPE = Path(__file__).resolve().parents[2] / "campaigns" / "envelope.toml"
 
 #: flight id → what fails in it (issue 16 item 4 fixed the flights this list held before: LQR
 #: on quad-650, the nav EKF's GPS height, the π/4 recovery, ALT_HOLD at 100 ms, the weak motor)
-KNOWN_FAILING: dict[str, str] = {
-    # quad-650 (slow rotors, τ = 0.178 s) on nav: the 12° forward step not within 2° by the end of
-    # its 1.5 s segment
-    "c6b43eee587b1f49": "fail: tilt-steps pid quad-650 nav: tilt-forward settling",
-}
+#: The last one, c6b43eee587b1f49 (tilt-steps, pid, quad-650, nav: the 12° forward step not
+#: within 2° by the end of its 1.5 s segment), passes since the nav EKF's drag measurement is
+#: the airframe's own drag (companion/estimators/ekf_nav.py airframe_drag), and guards it.
+KNOWN_FAILING: dict[str, str] = {}
 
 
 def test_the_envelope_ci_slice_flies_and_fails_only_where_it_is_known_to(tmp_path,

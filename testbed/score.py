@@ -414,13 +414,14 @@ def summary_table(report: dict) -> str:
             ("altitude", "rise_time_s", "alt rise s"), ("altitude", "overshoot_pct", "alt OS %"),
             ("altitude", "steady_state_error_m", "alt ss m"),
             ("altitude", "rms_error_m", "alt rms m")]
-    head = f"{'segment':<16}{'from s':>7}{'to s':>7}" + "".join(f"{c[2]:>13}" for c in cols)
+    # each column one wider than its longest heading ("tilt settle s"), so headings never touch
+    head = f"{'segment':<16}{'from s':>7}{'to s':>7}" + "".join(f"{c[2]:>14}" for c in cols)
     lines.append(head)
     lines.append("-" * len(head))
     for name, seg in report["segments"].items():
         row = f"{name[:15]:<16}{seg['t0_s']:>7.2f}{seg['t1_s']:>7.2f}"
         for sig, met, _ in cols:
-            row += f"{_fmt(seg.get(sig, {}).get(met)):>13}"
+            row += f"{_fmt(seg.get(sig, {}).get(met)):>14}"
         lines.append(row)
     if any("position" in seg for seg in report["segments"].values()):
         tcols = [("position", "rms_error_m", "pos rms m"), ("position", "max_error_m", "pos max m"),

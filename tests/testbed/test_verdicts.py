@@ -40,6 +40,8 @@ def test_a_scenario_whose_take_off_never_happened_fails():
     table = summary_table(report)
     assert table.splitlines()[-1] == "FAILED: never-took-off"
     assert "vehicle said at" in table and "Arming refused" in table  # not only in --json
+    head = next(line for line in table.splitlines() if line.startswith("segment"))
+    assert "to s tilt settle s" in head  # the headings apart ("to stilt settle s" before)
     # every metric the score computes has a name the criteria may use
     assert set(report["flight"]) <= FLIGHT_METRICS
     for seg in report["segments"].values():

@@ -82,7 +82,7 @@ def test_a_ground_station_that_falls_silent_holds_then_lands(hover):
     assert landing_speed(live, lost) < 1.0
 
 
-def test_a_tcp_plant_that_goes_away_is_reconnected_without_a_crash_or_a_busy_core(tmp_path):
+def test_a_tcp_plant_that_goes_away_is_reconnected_without_a_crash(tmp_path):
     from testbed.live import free_udp_port
     port = free_udp_port()
     live = Live(tmp_path, mitm=False)
@@ -100,11 +100,8 @@ def test_a_tcp_plant_that_goes_away_is_reconnected_without_a_crash_or_a_busy_cor
         live.kill("sitl")
         noted = live.wait_until(lambda: "closed: reconnecting" in live.log("companion"), 5.0)
         assert noted is not None, live.log("companion")
-        cpu0, wall0 = live.cpu_seconds("companion"), time.monotonic()
-        time.sleep(2.0)
-        cpu = (live.cpu_seconds("companion") - cpu0) / (time.monotonic() - wall0)
-        print(f"companion CPU while its plant is gone: {100 * cpu:.0f} %")
-        assert live.alive("companion") and cpu < 0.5  # it waits; it does not spin
+        # how much of a core it takes while it waits is a wall-clock figure: bench/, not here
+        assert live.alive("companion")
         live.spawn("sitl")
         back = live.wait_until(lambda: "reconnected" in live.log("companion"), 10.0)
         assert back is not None, live.log("companion")

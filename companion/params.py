@@ -78,6 +78,10 @@ class ParamError(ValueError):
         self.name, self.problem = name, problem
         said = name if value is None else f"{name}={value:g}"
         super().__init__(f"{said} {problem}")
+        self._value = value
+
+    def __reduce__(self):  # pickled whole, as mavhil.errors.ConfigError
+        return type(self), (self.name, self.problem, self._value)
 
 
 @dataclass

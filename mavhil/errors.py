@@ -14,6 +14,11 @@ class ConfigError(ValueError):
         self.problem = problem
         super().__init__(f"{source}: {field}: {problem}")
 
+    def __reduce__(self):
+        # pickled whole (a campaign's Dask worker or process pool sends it back): the default
+        # would call __init__ with the message alone and fail on the other side
+        return type(self), (self.source, self.field, self.problem)
+
 
 class LinkError(ConnectionError):
     """A MAVLink connection could not be opened or used; names the address."""
@@ -22,3 +27,6 @@ class LinkError(ConnectionError):
         self.address = address
         self.problem = problem
         super().__init__(f"{address}: {problem}")
+
+    def __reduce__(self):
+        return type(self), (self.address, self.problem)

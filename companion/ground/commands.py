@@ -21,6 +21,16 @@ command acts on must be finite.
   relative to home by its frame) in POSITION;
 - the message requests and intervals (REQUEST_MESSAGE, SET/GET_MESSAGE_INTERVAL,
   REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION) are the streams' (``Streams.command``).
+
+The SET_MODE *message* (#11, deprecated for MAV_CMD_DO_SET_MODE but what QGroundControl sends
+to every autopilot but ArduPilot: its generic and PX4 firmware plugins'
+``MAV_CMD_DO_SET_MODE_is_supported()`` is false, so ``Vehicle::setFlightMode`` packs SET_MODE)
+is taken as DO_SET_MODE with its custom_mode: a sub mode in bits 24–31 with PX4 numbers
+(``--mode-numbers px4``), none with ArduCopter's; its base_mode must have
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED (the base-mode bits alone name no mode of ours). It is
+answered as ArduPilot answers it, with a COMMAND_ACK whose command is the message id, 11 (a
+ground station that expects nothing, as QGC, drops an ack it did not ask for); a refusal also
+gets its STATUSTEXT.
 """
 
 from __future__ import annotations
@@ -38,6 +48,7 @@ M = wire.M
 ACCEPTED, TEMPORARILY_REJECTED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED
 DENIED, UNSUPPORTED, FAILED = M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED, M.MAV_RESULT_FAILED
 INT_ONLY = M.MAV_RESULT_COMMAND_INT_ONLY
+SET_MODE_ID = M.MAVLINK_MSG_ID_SET_MODE  # 11: the "command" of SET_MODE's ack (ArduPilot's)
 #: COMMAND_INT frames of a position in degE7 with its altitude AMSL, or relative to home
 AMSL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
 RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
@@ -70,6 +81,14 @@ class Command:
         return all(math.isfinite(self.params[i - 1]) for i in which)
 
 
+def _main_and_sub(custom: int, numbering: str) -> tuple[float, float]:
+    """DO_SET_MODE's (param2, param3) of a SET_MODE custom_mode: PX4 packs its main mode in
+    bits 16–23 and the sub mode in 24–31 (contract ``PX4_CUSTOM_MODE``), ArduCopter the number."""
+    if numbering == "px4":
+        return float((custom >> 16) & 0xFF), float((custom >> 24) & 0xFF)
+    return float(custom), 0.0
+
+
 class Commands:
     """The commands of a GCS link (``side``: its GcsSide; ``side.node`` the CompanionNode)."""
 
@@ -94,6 +113,19 @@ class Commands:
         else:
             result = self.side.streams.command(cmd)
         self._ack(cmd, UNSUPPORTED if result is None else result)
+
+    def set_mode_message(self, msg) -> None:
+        """SET_MODE (the message): as DO_SET_MODE, acknowledged with command 11 (module doc)."""
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
+        if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            # one STATUSTEXT (50 characters): the flag is MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            self.side.text(4, f"Mode refused: base_mode {msg.base_mode} has no custom mode")
+            result = DENIED
+        else:
+            main, sub = _main_and_sub(msg.custom_mode, self.node.mode_numbers)
+            result = self._set_mode(Command(SET_MODE_ID, (float(msg.base_mode), main, sub,
+                                                          0.0, 0.0, 0.0, 0.0), None, sender))
+        self._ack(Command(SET_MODE_ID, (0.0,) * 7, None, sender), result)
 
     def _ack(self, cmd: Command, result: int) -> None:
         link = self.side.link

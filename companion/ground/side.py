@@ -63,6 +63,8 @@ class GcsSide:
                 self.last_heard = self.node.now()
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             self.commands.handle(msg)
+        elif kind == "SET_MODE":
+            self.commands.set_mode_message(msg)
         elif kind in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             self.parameters.handle(msg)
         elif kind == "SET_ATTITUDE_TARGET":

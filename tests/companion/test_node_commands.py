@@ -124,3 +124,57 @@ def test_a_stick_that_stops_is_centred_and_never_replayed():
         rig.sticks = True  # back: flown from the new input
         rig.frames(25)
         assert rig.node.pilot.live and rig.node.pilot.z == pytest.approx(0.5)
+
+
+# ---------------------------------------------------------------- SET_MODE, the message
+
+CUSTOM = ML.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+def set_mode_message(rig, base_mode: int, custom_mode: int):
+    """SET_MODE as QGroundControl's generic and PX4 plugins send it (Vehicle::setFlightMode:
+    MAV_CMD_DO_SET_MODE_is_supported() false); returns the COMMAND_ACK 11 and the texts."""
+    mark = len(rig.gcs_msgs)
+    rig.gcs.mav.set_mode_send(1, base_mode, custom_mode)
+    rig.poll_node()
+    return rig.ack_since(mark, ML.MAVLINK_MSG_ID_SET_MODE), rig.texts(mark)
+
+
+def test_a_set_mode_message_changes_the_mode_as_do_set_mode_does(rig):
+    rig.take_off(2.0)
+    # QGC keeps the heartbeat's other base_mode bits (armed, …) and adds the custom flag
+    base = ML.MAV_MODE_FLAG_SAFETY_ARMED | CUSTOM
+    ack, _ = set_mode_message(rig, base, 0)  # ArduCopter STABILIZE: our ATTITUDE
+    assert ack.result == ML.MAV_RESULT_ACCEPTED and rig.node.supervisor.mode == Mode.ATTITUDE
+    assert (ack.target_system, ack.target_component) == (255, 190)
+    ack, _ = set_mode_message(rig, base, 2)  # ALT_HOLD
+    assert ack.result == ML.MAV_RESULT_ACCEPTED and rig.node.supervisor.mode == Mode.ALT_HOLD
+
+
+def test_a_set_mode_message_in_px4_numbers_on_a_px4_link(rig):
+    rig.take_off(2.0)
+    rig.node.mode_numbers = "px4"
+    ack, _ = set_mode_message(rig, CUSTOM, 7 << 16)  # PX4 STABILIZED: ATTITUDE
+    assert ack.result == ML.MAV_RESULT_ACCEPTED and rig.node.supervisor.mode == Mode.ATTITUDE
+
+
+@pytest.mark.parametrize("base, custom, said", [
+    (CUSTOM, 6, "RTL not supported"),  # an ArduCopter mode we do not fly
+    (CUSTOM, 12345, "unknown mode 12345"),
+    (ML.MAV_MODE_FLAG_SAFETY_ARMED, 2, "base_mode 128 has no custom mode"),
+])
+def test_a_set_mode_message_refused_changes_nothing_and_says_why(rig, base, custom, said):
+    rig.take_off(2.0)
+    before = rig.node.supervisor.mode
+    ack, texts = set_mode_message(rig, base, custom)
+    assert ack.result == ML.MAV_RESULT_DENIED and rig.node.supervisor.mode == before
+    assert any(said in t for t in texts), texts
+
+
+def test_a_set_mode_message_for_another_system_is_not_for_us(rig):
+    rig.take_off(2.0)
+    before, mark = rig.node.supervisor.mode, len(rig.gcs_msgs)
+    rig.gcs.mav.set_mode_send(42, CUSTOM, 0)
+    rig.frames(3)
+    assert rig.node.supervisor.mode == before != Mode.ATTITUDE
+    assert rig.ack_since(mark, ML.MAVLINK_MSG_ID_SET_MODE) is None

@@ -189,6 +189,7 @@ class Supervisor:
             self.armed_mode = mode  # the mode the next arming enters
             return True, f"{mode.name} on arming"
         if self.gcs_failsafe and mode not in (Mode.LAND,):
+            self._say(WARNING, f"{mode.name} refused: GCS failsafe active")
             return False, "GCS failsafe active"
         self.mode = mode
         self._say(INFO, f"Mode {mode.name}")

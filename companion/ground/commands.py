@@ -203,6 +203,7 @@ class Commands:
     def _land(self, cmd: Command) -> int:
         sup = self.node.supervisor
         if not sup.armed:
+            self.side.text(4, "LAND refused: disarmed")
             return DENIED
         return self._refused(*sup.set_mode(Mode.LAND, self._status()))
 
@@ -211,12 +212,15 @@ class Commands:
         if cmd.frame is None:
             return INT_ONLY
         if cmd.frame not in AMSL_FRAMES + RELATIVE_FRAMES or not cmd.finite(5, 6, 7):
+            self.side.text(4, f"Reposition refused: frame {cmd.frame} or NaN position")
             return DENIED
         node, sup = self.node, self.node.supervisor
         status = self._status()
         if not sup.armed:
+            self.side.text(4, "Reposition refused: disarmed")
             return DENIED
         if not status.has_position:
+            self.side.text(4, "Reposition refused: no position estimate")
             return TEMPORARILY_REJECTED
         home = wire.Home()
         z = cmd.params[6] + (home.alt_m if cmd.frame in RELATIVE_FRAMES else 0.0)

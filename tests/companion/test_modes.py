@@ -77,6 +77,9 @@ def test_gcs_loss_levels_and_holds_then_lands():
     lost = replace(flying, now=11.0, last_sensor=10.99)  # last_gcs 9.95: 1.05 s ago
     assert sup.update(lost) == Mode.ALT_HOLD and sup.gcs_failsafe
     assert any("GCS link lost" in n.text for n in sup.take_notices())
+    # a mode asked for meanwhile (the link may be one way) is refused, saying why
+    assert sup.set_mode(Mode.ATTITUDE, lost) == (False, "GCS failsafe active")
+    assert [n.text for n in sup.take_notices()] == ["ATTITUDE refused: GCS failsafe active"]
     assert sup.update(replace(lost, now=15.5, last_sensor=15.49)) == Mode.ALT_HOLD
     assert sup.update(replace(lost, now=16.1, last_sensor=16.09)) == Mode.LAND
     assert sup.update(replace(lost, now=17.0, last_sensor=16.99, landed=True)) == Mode.DISARMED

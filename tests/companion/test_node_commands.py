@@ -178,3 +178,17 @@ def test_a_set_mode_message_for_another_system_is_not_for_us(rig):
     rig.frames(3)
     assert rig.node.supervisor.mode == before != Mode.ATTITUDE
     assert rig.ack_since(mark, ML.MAVLINK_MSG_ID_SET_MODE) is None
+
+
+def test_a_refused_land_or_reposition_says_why(rig):
+    """Every refusal comes with its STATUSTEXT, not a bare DENIED (a stock GCS shows the text)."""
+    rig.converge()
+    mark = len(rig.gcs_msgs)
+    assert rig.command(ML.MAV_CMD_NAV_LAND).result == ML.MAV_RESULT_DENIED
+    rig.gcs.mav.command_int_send(1, 1, ML.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                 ML.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, math.nan,
+                                 473977000, 85456000, 5.0)
+    rig.poll_node()
+    assert rig.ack_since(mark, ML.MAV_CMD_DO_REPOSITION).result == ML.MAV_RESULT_DENIED
+    texts = rig.texts(mark)
+    assert "LAND refused: disarmed" in texts and "Reposition refused: disarmed" in texts

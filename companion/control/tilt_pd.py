@@ -21,8 +21,10 @@ and the moments (eq. 40–42), derivative action straight from the gyros:
 
 ``α_H cos β_H = (α_H / sin(α_H/2)) r_x sin(α_H/2)``: the ratio ``α_H / sin(α_H/2)`` → 2 as the
 tilt vanishes, so no division by zero at level. The paper's conclusion suggests an integral
-term; here optional: ``K_IH ∫ α_H (cos β_H, sin β_H) dt`` and ``K_Iz ∫ ψ dt``, each component
-bounded by ``i_max`` (N·m). Units: K_PH, K_Pz in N·m/rad; K_DH, K_Dz in N·m·s/rad. The paper
+term: ``K_IH ∫ α_H (cos β_H, sin β_H) dt`` and ``K_Iz ∫ ψ dt``, each component bounded by
+``i_max`` (N·m) and run only while its error is under ``i_range`` (integral separation). The
+gains' class leaves it off (the paper's PD); the bundled law (:func:`for_airframe`) runs it with
+the integral time ``T_I``, the bound and the separation of :meth:`TiltPdGains.for_inertia`. Units: K_PH, K_Pz in N·m/rad; K_DH, K_Dz in N·m·s/rad. The paper
 gives no gain values; the defaults are sized for the 1.25 kg quad on a 50 Hz, 20 ms loop.
 Outputs ``Mx, My, Mz`` (N·m, body FRD); thrust is passed through.
 """
@@ -30,13 +32,18 @@ Outputs ``Mx, My, Mz`` (N·m, body FRD); thrust is passed through.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from companion.control.base import BOUND, GAIN, AttitudeSetpoint, LawBase, Wrench, ranged
 from companion.estimate import Estimate
 from mavhil.geometry import quat_error
 
-__all__ = ["TiltPdGains", "TiltPdController", "tilt_yaw_split", "for_airframe"]
+__all__ = ["TiltPdGains", "TiltPdController", "tilt_yaw_split", "for_airframe", "T_I"]
+
+#: s, the bundled law's integral time. A PD holds a steady moment M off by ``M / K_PH``: on the
+#: 0.65 kg quad (K_PH = 0.053 N·m/rad) the 0.3 % a weak motor's learned gain is off leaves
+#: 0.006 N·m, 6° of tilt (issue 16's envelope, weak-motor family)
+T_I = 1.5
 
 
 @dataclass(frozen=True)
@@ -53,16 +60,29 @@ class TiltPdGains:
     k_ih: float = ranged(0.0, rel=(0.0, 10.0), of="k_ph")  # N·m/(rad·s), optional tilt integral
     k_iz: float = ranged(0.0, rel=(0.0, 10.0), of="k_pz")  # N·m/(rad·s), optional yaw integral
     i_max: float = ranged(0.1, BOUND)  # N·m, bound on each integral component
+    # rad, integrate only while the error is under this (integral separation, as the PID's)
+    i_range: float = ranged(math.inf, lo=0.0, hi=math.pi)
 
     @staticmethod
     def for_inertia(inertia, wn: float = 5.0, zeta: float = 0.8, wn_yaw: float = 3.0,
-                    zeta_yaw: float = 0.9) -> "TiltPdGains":
+                    zeta_yaw: float = 0.9, t_i: float | None = None, i_angle: float = 0.2,
+                    i_range: float = 0.1) -> "TiltPdGains":
         """``K_PH = I_t ωn²``, ``K_DH = 2 ζ ωn I_t`` with I_t the mean of Ixx and Iyy; the yaw
-        pair the same on Izz with ``wn_yaw``, ``zeta_yaw`` (inertia kg·m², ωn rad/s)."""
+        pair the same on Izz with ``wn_yaw``, ``zeta_yaw`` (inertia kg·m², ωn rad/s).
+
+        With an integral time ``t_i`` (s) also ``K_IH = K_PH / t_i``, ``K_Iz = K_Pz / t_i``,
+        each integral bounded by the tilt's P moment at ``i_angle`` (rad), ``i_max =
+        K_PH i_angle``, and run only while the error is under ``i_range`` (rad): the bound and
+        the gains scale with the inertia as the PD's do."""
         ixx, iyy, izz = inertia
         i_t = 0.5 * (ixx + iyy)
-        return TiltPdGains(k_ph=i_t * wn**2, k_dh=2 * zeta * wn * i_t,
-                           k_pz=izz * wn_yaw**2, k_dz=2 * zeta_yaw * wn_yaw * izz)
+        k_ph, k_pz = i_t * wn**2, izz * wn_yaw**2
+        pd = TiltPdGains(k_ph=k_ph, k_dh=2 * zeta * wn * i_t, k_pz=k_pz,
+                         k_dz=2 * zeta_yaw * wn_yaw * izz)
+        if t_i is None:
+            return pd
+        return replace(pd, k_ih=k_ph / t_i, k_iz=k_pz / t_i, i_max=k_ph * i_angle,
+                       i_range=i_range)
 
 
 def tilt_yaw_split(q_err_b) -> tuple[float, float, float, float]:
@@ -105,9 +125,11 @@ class TiltPdController(LawBase):
         mz = g.k_pz * psi - g.k_dz * om[2]
         if g.k_ih != 0.0 or g.k_iz != 0.0:
             i, im = self.integral, g.i_max
-            i[0] = max(-im, min(im, i[0] + g.k_ih * ex * dt))
-            i[1] = max(-im, min(im, i[1] + g.k_ih * ey * dt))
-            i[2] = max(-im, min(im, i[2] + g.k_iz * psi * dt))
+            if alpha < g.i_range:
+                i[0] = max(-im, min(im, i[0] + g.k_ih * ex * dt))
+                i[1] = max(-im, min(im, i[1] + g.k_ih * ey * dt))
+            if abs(psi) < g.i_range:
+                i[2] = max(-im, min(im, i[2] + g.k_iz * psi * dt))
             mx += i[0]
             my += i[1]
             mz += i[2]
@@ -116,5 +138,7 @@ class TiltPdController(LawBase):
 
 def for_airframe(airframe) -> TiltPdController:
     """The bundled ``quaternion`` law: ωn = 5 rad/s, ζ = 0.8 (tuned as companion/registry.py
-    says; grid ωn 3.5–7 × ζ 0.5–1.1, worst recovery 0.74 s)."""
-    return TiltPdController(TiltPdGains.for_inertia(airframe.inertia, wn=5.0, zeta=0.8))
+    says; grid ωn 3.5–7 × ζ 0.5–1.1, worst recovery 0.74 s), with an integral of time
+    ``T_I`` (below)."""
+    return TiltPdController(TiltPdGains.for_inertia(airframe.inertia, wn=5.0, zeta=0.8,
+                                                    t_i=T_I))

@@ -1,6 +1,7 @@
 """Closed-form cases, saturation and anti-windup of the individual laws."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -228,10 +229,20 @@ def test_lqr_double_integrator_closed_form(inertia):
     np.testing.assert_allclose(k[0], (k1, math.sqrt(q2 / r + 2 * inertia * k1)), rtol=1e-9)
 
 
+def _lqr_axis_poles(law, axis: int):
+    """Closed-loop poles of one axis of ``[ξ, −e, ω]`` (ξ̇ = −e, ė = −ω about a fixed target,
+    ω̇ = M/I) under ``M = −K_ξ ξ − K_e (−e) − K_ω ω``."""
+    i = law.gains.inertia[axis]
+    k = np.array([[law.K_int[axis], law.K[axis, axis], law.K[axis, 3 + axis]]])
+    a, b = np.eye(3, k=1), np.array([[0.0], [0.0], [1.0 / i]])
+    return np.linalg.eigvals(a - b @ k)
+
+
 def test_lqr_bundled_weights_give_every_airframe_the_same_closed_loop():
     """Issue 16: fixed r gave quad-650 (inertia 11× smaller) poles at −15…−131 rad/s, which its
-    178 ms motors cannot follow; scaled by (J_ref/J)² every airframe has quad-1250's poles."""
-    from companion.control.lqr import for_airframe, hover_attitude_model
+    178 ms motors cannot follow; scaled by (J_ref/J)² every airframe has quad-1250's poles. The
+    integral (Q_INT) adds a slow real pole and leaves the pair where the tuning put it."""
+    from companion.control.lqr import for_airframe
     from mavhil.airframe import airframe_names, load_airframe
     poles = {}
     for name in airframe_names():
@@ -239,15 +250,61 @@ def test_lqr_bundled_weights_give_every_airframe_the_same_closed_loop():
         if af.tilting:
             continue
         law = for_airframe(af)
-        a, b = hover_attitude_model(af.inertia)
-        ev = np.linalg.eigvals(a - b @ law.K)
+        ev = np.concatenate([_lqr_axis_poles(law, axis) for axis in range(3)])
         poles[name] = np.array(sorted(ev, key=lambda z: (round(z.real, 6), round(z.imag, 6))))
     assert {"quad-1250", "quad-650", "quad-offboard"} <= set(poles)
     for name, p in poles.items():
         np.testing.assert_allclose(p, poles["quad-1250"], rtol=1e-6, err_msg=name)
-    pair = [z for z in poles["quad-1250"] if z.imag > 0.0]  # roll and pitch
+    roll = _lqr_axis_poles(for_airframe(load_airframe("quad-1250")), 0)
+    pair = [z for z in roll if z.imag > 0.0]
     assert abs(pair[0]) == pytest.approx(5.0, abs=0.1)
+    slow = [z.real for z in roll if z.imag == 0.0]
+    assert slow == [pytest.approx(-0.71, abs=0.01)]
     assert for_airframe(load_airframe("quad-1250")).gains.r == (3.0, 3.0, 2.0)  # as tuned
+
+
+def _settled_roll(law, inertia: float, d: float) -> float:
+    """Roll (rad) after 15 s of the law at its 50 Hz frame on ``J ω̇ = M + d``, target level."""
+    roll, rate, dt = 0.0, 0.0, 0.02
+    for _ in range(750):
+        m = law.update(est(q=euler_to_quat(roll, 0.0, 0.0), w=(rate, 0.0, 0.0)),
+                       AttitudeSetpoint(), dt).mx
+        rate += (m + d) / inertia * dt
+        roll += rate * dt
+    return roll
+
+
+def _without_integral(law):
+    if isinstance(law, LqrController):
+        return LqrController(replace(law.gains, q_int=(0.0, 0.0, 0.0)))
+    return TiltPdController(replace(law.gains, k_ih=0.0, k_iz=0.0))
+
+
+@pytest.mark.parametrize("name", ["lqr", "quaternion"])
+def test_the_bundled_law_leaves_no_steady_error_under_a_steady_moment(name):
+    """Issue 16's weak-motor flights on quad-650: a constant unknown moment d (0.006 N·m, a
+    0.3 % gain error on one motor) holds the plain law at e = d / K_e (≈ 6°); the bundled law's
+    integral (lqr: Q_INT, quaternion: T_I) brings it back to the target."""
+    from companion.registry import make_controller as law_for
+    from mavhil.airframe import load_airframe
+    af, d = load_airframe("quad-650"), 0.006
+    plain = _without_integral(law_for(name, af))
+    k_e = plain.K[0, 0] if name == "lqr" else plain.gains.k_ph
+    assert _settled_roll(plain, af.inertia[0], d) == pytest.approx(d / k_e, rel=0.02)
+    assert abs(_settled_roll(law_for(name, af), af.inertia[0], d)) < 1e-3 * d / k_e
+
+
+def test_an_upset_does_not_wind_the_integral_up():
+    """The integral runs only while the error is under i_range (0.1 rad): 2 s held at 45° off
+    leaves it where it was."""
+    from companion.registry import make_controller as law_for
+    from mavhil.airframe import load_airframe
+    for name in ("lqr", "quaternion"):
+        law = law_for(name, load_airframe("quad-650"))
+        for _ in range(100):
+            law.update(est(q=euler_to_quat(math.radians(45.0), 0.0, 0.0)), AttitudeSetpoint(), 0.02)
+        held = law.xi if name == "lqr" else law.integral
+        assert held == [0.0, 0.0, 0.0], name
 
 
 def test_lqr_controller_uses_that_gain():

@@ -39,9 +39,13 @@ resets on sustained innovation failures. That cannot find a tilt lost in flight:
 any attitude (released at π/4 the filter stayed 4.5° off). So, as the attitude EKF does
 (ekf_attitude.py, velmatch.py), each GPS velocity is also matched against ``∫ R̂ f dt`` over a
 1 s baseline: two matches in a row more than ``realign_deg`` off re-align the attitude on the
-second and the field (``VelocityMatcher.realigned``, TRIAD), the velocity taken from GPS; from
-there GPS fusion converges it (a single far match is the window of a filter still turning,
-e.g. after a re-levelling, and is not trusted).
+second and the field (``VelocityMatcher.realigned``, TRIAD), the velocity taken from GPS (a
+single far match is the window of a filter still turning, e.g. after a re-levelling, and is not
+trusted). A re-alignment made while the vehicle still swings back from the upset is itself a few
+degrees off (12° released at π/4), and GPS fusion took 5 s to take that out, so each of the
+next ``confirms`` matches re-aligns again while it is more than ``confirm_deg`` off, as the
+complementary filter and the attitude EKF confirm theirs (envelope pi4-recovery on this
+filter, 20 flights: 5 → 18 within 2° in 5 s).
 """
 
 from __future__ import annotations
@@ -176,6 +180,8 @@ class NavEkfConfig:
     realign_s: float = 1.0  # s of continuous rejection (unaccelerated) before re-levelling
     height_reset_s: float = 2.0  # s of the barometer rejected before the height is reset to it
     realign_deg: float = 10.0  # deg; two velocity matches this far off re-align the attitude
+    confirm_deg: float = 2.0  # deg; a match after a re-alignment this far off re-aligns again
+    confirms: int = 5  # re-alignments on confirming matches, at most, after the first
     gps_baseline: float = 1.0  # s, the velocity-matching window
     gravity: float = GRAVITY
     history_s: float = 1.0  # s of state history for delayed GPS
@@ -218,6 +224,7 @@ class NavEkf:
         self._realigned = 0
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
         self._far_match = False  # the last velocity match was realign_deg off
+        self._confirms_left = 0  # matches still to check a re-alignment against confirm_deg
         self._accel_off = False  # level flight, the accelerometer 20° off the estimated up
 
     @property
@@ -451,19 +458,31 @@ class NavEkf:
         return self._height_resets
 
     def _velocity_match(self, gps, m_b) -> None:
-        """Re-align on two GPS velocity matches in a row far off the estimate (module
-        docstring)."""
+        """Re-align on two GPS velocity matches in a row far off the estimate, and again on
+        the matches after it while they are ``confirm_deg`` off (module docstring)."""
         c = self.config
         if self._vm.gps(gps) is None:
             return
+        mismatch = self._vm.mismatch_deg()
+        if self._confirms_left > 0:
+            again = mismatch > c.confirm_deg and not self._accel_off
+            self._confirms_left = self._confirms_left - 1 if again else 0
+            if again:
+                self._match_realign(gps, m_b, confirms=self._confirms_left)
+            return
         # an accelerometer 20° off "up" in level flight: the re-levelling's case, not this
-        far = self._vm.mismatch_deg() > c.realign_deg and not self._accel_off
+        far = mismatch > c.realign_deg and not self._accel_off
         if not (far and self._far_match):
             self._far_match = far
             return
+        self._match_realign(gps, m_b, confirms=c.confirms)
+
+    def _match_realign(self, gps, m_b, confirms: int) -> None:
+        c = self.config
         q = self._vm.realigned(tuple(self.x[Q_]), m_b if m_b is not None and finite(m_b)
                                else None, c.mag_w)
         self._reset_attitude(np.asarray(q), gps if gps.fix else None, sigma=0.02)
+        self._confirms_left = confirms
 
     def _realign(self, f_b, m_b, gps) -> None:
         c = self.config

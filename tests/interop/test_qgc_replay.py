@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import pytest
 
 from interop_rig import M, Peer, Stack, free_port
+from companion.modes import Mode
 from mavhil.contract import CUSTOM_MODE
 
 pytestmark = pytest.mark.interop
@@ -88,7 +89,15 @@ REPLAY = (
     Step("rally_list", "MISSION_REQUEST_LIST mission_type 2 (if MISSION_RALLY)",
          "MISSION_COUNT(count 0, mission_type 2)", "MissionManager/PlanManager.cc",
          "mission", 2, when="rally"),
+    # after connecting: the pilot picks a mode in the toolbar. MAV_AUTOPILOT_GENERIC gets the
+    # generic FirmwarePlugin, whose MAV_CMD_DO_SET_MODE_is_supported() is false (PX4's too):
+    # the SET_MODE message, the heartbeat's base_mode with the custom flag, no ack awaited
+    Step("set_flight_mode", "SET_MODE tgt 1, base_mode = the HEARTBEAT's | "
+         "CUSTOM_MODE_ENABLED, custom_mode ALT_HOLD's", "a HEARTBEAT naming ALT_HOLD within 3 s",
+         "Vehicle/Vehicle.cc Vehicle::setFlightMode; FirmwarePlugin/FirmwarePlugin.h "
+         "MAV_CMD_DO_SET_MODE_is_supported", "set_mode"),
 )
+MODE_CHANGE_S = 3.0  # s for the heartbeat to name the mode picked (QGC's toolbar shows it)
 
 
 class Replay:
@@ -242,6 +251,24 @@ class Replay:
               and (m.target_system, m.target_component) == QGC)
         self.verdict(step, ok, f"got MISSION_COUNT count {m.count} mission_type "
                                f"{m.mission_type} target {m.target_system}/{m.target_component}")
+
+
+    def _play_set_mode(self, step: Step) -> None:
+        peer = self.peer
+        last = peer.wait(lambda r: r.kind == "HEARTBEAT" and r.src == (1, 1), 2.0)
+        if last is None:
+            return self.verdict(step, False, "no HEARTBEAT to take base_mode from")
+        want = CUSTOM_MODE[Mode.ALT_HOLD]
+        base = (last.msg.base_mode & ~M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) \
+            | M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        since = len(peer.received)
+        peer.send(peer.mav.set_mode_encode(1, base, want))
+        hb = peer.wait(lambda r: r.kind == "HEARTBEAT" and r.src == (1, 1)
+                       and r.msg.custom_mode == want, MODE_CHANGE_S, since)
+        texts = [r.msg.text for r in peer.of("STATUSTEXT", since)]
+        self.verdict(step, hb is not None,
+                     f"{'a' if hb else 'no'} HEARTBEAT with custom_mode {want} within "
+                     f"{MODE_CHANGE_S} s; STATUSTEXT: {texts or 'none'}")
 
 
 def _protocol_version(msg) -> tuple[int, int, int] | None:

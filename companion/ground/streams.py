@@ -35,7 +35,7 @@ right after the ACK, at the next service of the links):
   (MAVProxy): HOME_POSITION;
 - MAV_CMD_SET_MESSAGE_INTERVAL (param1 the message id, param2 the interval µs, −1 off, 0 the
   default): a stream of :data:`STREAMS`; below one frame (20 ms) it is sent every frame and
-  the interval is taken as 20 ms. The HEARTBEAT's 1 Hz and the messages sent on request only
+  the interval is taken as 20 ms (ACCEPTED, with a STATUSTEXT naming the rate it gets). The HEARTBEAT's 1 Hz and the messages sent on request only
   (AUTOPILOT_VERSION, PROTOCOL_VERSION, AVAILABLE_MODES, MESSAGE_INTERVAL) are DENIED, as is
   a message this vehicle never sends, or one over the budget;
 - MAV_CMD_GET_MESSAGE_INTERVAL (param1 the message id): MESSAGE_INTERVAL, the interval in µs,
@@ -345,7 +345,11 @@ class Streams:
         else:
             interval = max(MIN_INTERVAL_S, us * 1e-6)
         what = f"{name} at {1.0 / interval:.3g} Hz" if interval else f"{name} off"
-        return ACCEPTED if self._change({name: interval}, what) else DENIED
+        if not self._change({name: interval}, what):
+            return DENIED
+        if 0 < us * 1e-6 < MIN_INTERVAL_S:  # accepted, at the rate it can have: say which
+            self.side.text(6, f"{name} at {1.0 / MIN_INTERVAL_S:.0f} Hz, the frame rate")
+        return ACCEPTED
 
     def _change(self, intervals: dict[str, float | None], what: str) -> bool:
         """Set the streams' intervals if they fit the budget (or lower the load), else say

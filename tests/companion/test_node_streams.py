@@ -288,9 +288,11 @@ def test_set_and_get_message_interval(rig):
     assert interval(ML.MAVLINK_MSG_ID_HOME_POSITION) == -1  # on request only, until asked
     assert interval(ML.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == -1
     assert interval(COMPONENT_METADATA) == 0  # never sent
-    # faster than the frames: every frame, reported as such
+    # faster than the frames: every frame, reported as such, and said
+    mark = len(rig.gcs_msgs)
     assert rig.command(SET_INTERVAL, ML.MAVLINK_MSG_ID_VFR_HUD, 1000).result == \
         ML.MAV_RESULT_ACCEPTED
+    assert "VFR_HUD at 50 Hz, the frame rate" in rig.texts(mark)
     assert interval(ML.MAVLINK_MSG_ID_VFR_HUD) == 20_000
     # −1 off, 0 the default
     assert rig.command(SET_INTERVAL, ML.MAVLINK_MSG_ID_GPS_RAW_INT, -1).result == \

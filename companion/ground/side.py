@@ -19,6 +19,7 @@ from companion.ground.services import Services
 from companion.ground.streams import Streams
 from mavhil import wire
 from mavhil.contract import AUTOPILOT_COMPID, VEHICLE_SYSID
+from mavhil.refusals import Refusals
 
 __all__ = ["GcsSide", "GCS_TARGET_HOLD_S", "for_us"]
 
@@ -43,6 +44,9 @@ class GcsSide:
         self._sticks_at: float | None = None  # companion time of the newest MANUAL_CONTROL
         self._target: tuple | None = None  # (q_d, thrust or None, held until) from the GCS
         self._text_id = 0  # the id of the last chunked STATUSTEXT
+        # sticks and attitude targets come at 10–50 Hz: a stream of bad ones is one
+        # STATUSTEXT a second, summed ("… (49 more)"), not one each
+        self.refusals = Refusals()
         self.commands = Commands(self)
         self.parameters = Parameters(self)
         self.services = Services(self)
@@ -155,7 +159,9 @@ class GcsSide:
 
     def _refuse(self, text: str) -> None:
         self.node.stats.refused_gcs += 1
-        self.text(4, text)
+        said = self.refusals.refuse(text, self.node.now())
+        if said is not None:
+            self.text(4, said)
 
 
 def for_us(msg) -> bool:

@@ -259,6 +259,22 @@ def test_out_of_range_manual_control_is_refused_with_a_statustext(rig):
     assert rig.node.pilot.x == pytest.approx(0.2)  # the last good input stays
 
 
+def test_a_stream_of_bad_sticks_is_one_statustext_a_second_summed(rig):
+    """A joystick driver sending garbage at 50 Hz: every one refused and counted, the
+    STATUSTEXTs one a second, the next saying how many more (not 50 a second on the link)."""
+    rig.frame()
+    mark = len(rig.gcs_msgs)
+    for _ in range(2):  # 2 s of frames, 1 bad MANUAL_CONTROL each
+        for _ in range(50):
+            rig.gcs.mav.manual_control_send(1, 2000, 0, 0, 0, 0)
+            rig.frame()
+    said = [t for t in rig.texts(mark) if "MANUAL_CONTROL refused" in t]
+    assert rig.node.stats.refused_gcs == 100
+    assert 2 <= len(said) <= 3, said
+    assert said[0] == "MANUAL_CONTROL refused: out of range"
+    assert said[1].startswith("MANUAL_CONTROL refused: out of range (") and "more)" in said[1]
+
+
 def test_nan_command_parameters_are_refused_with_a_statustext(rig):
     rig.converge()
     for cmd, params in ((ARM, (math.nan,)), (ML.MAV_CMD_DO_SET_MODE, (1, math.nan))):

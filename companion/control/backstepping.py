@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from mavhil.airframe import G
 
 from companion.control.base import (GAIN, TILT, AttitudeSetpoint, LawBase, PoseSetpoint, Wrench,
-                                    ranged)
+                                    by_rotor_lag, ranged)
 from companion.estimate import Estimate
 from mavhil.geometry import quat_rotate_inv, quat_to_euler
 
@@ -134,12 +134,28 @@ class BacksteppingController(LawBase):
         return Wrench(-fbz, mx, my, mz, fbx, fby)
 
 
+#: 1/s, the bundled c2 = c4 on fast rotors (lag ≤ TAU_FAST) and on slow ones (≥ TAU_SLOW)
+C2_FAST, C2_SLOW = 12.0, 10.0
+
+
 def attitude_for_airframe(airframe) -> BacksteppingController:
     """The bundled ``backstepping`` attitude law of a multirotor: c1 = c3 = 6, c2 = c4 = 12
     (tuned as companion/registry.py says; grid c1 = c3 4–10 × c2 = c4 4–14 1/s, 0.92 s); not
-    the study's c = 10, which limit-cycles with the 40 ms loop delay (±20° after a π/4 tilt)."""
+    the study's c = 10, which limit-cycles with the 40 ms loop delay (±20° after a π/4 tilt).
+
+    On a quadrotor the law is ``M = −I [(1 + c1 c2) z1 + (c1 + c2) ω]``: c2 = 12 is ωn 8.5
+    rad/s, stiffer than the other laws' 5, and on rotors of 0.08 s (quad-offboard; quad-650
+    led to FLT_MOTOR_LAG) it rang ±2–5° at 2.5 Hz after the envelope's tilt steps. So c2 goes
+    with the rotors' lag (``by_rotor_lag``) to 10 there. The envelope's backstepping flights
+    passed per c2 (103 per airframe):
+
+    c2 = c4 (1/s)                       8    10    12
+    quad-1250, quad-x-px4 (0.05 s)    141     ·   203   of 206 (at 8 the tilt steps rise late)
+    quad-offboard, quad-650           199   200   189   of 206
+    """
+    c2 = by_rotor_lag(airframe.motor.tau, C2_FAST, C2_SLOW)
     return BacksteppingController(BacksteppingGains(inertia=airframe.inertia, mass=airframe.mass,
-                                                    c_att=(6.0, 12.0, 6.0, 12.0, 5.0, 5.0)))
+                                                    c_att=(6.0, c2, 6.0, c2, 5.0, 5.0)))
 
 
 def pose_for_airframe(airframe) -> BacksteppingController:

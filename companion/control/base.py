@@ -28,6 +28,9 @@ __all__ = [
     "GAIN",
     "BOUND",
     "TILT",
+    "TAU_FAST",
+    "TAU_SLOW",
+    "by_rotor_lag",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -41,6 +44,18 @@ GAIN = {"rel": (0.05, 20.0)}
 BOUND = {"rel": (0.0, 20.0)}
 #: rad, a tilt limit: from 3° to 69°
 TILT = {"lo": 0.05, "hi": 1.2}
+
+
+#: s, the rotor lags the bundled laws are tuned for at either end: quad-1250's motors, and the
+#: 0.08 s the slower ones are led to (FLT_MOTOR_LAG) or have (quad-offboard)
+TAU_FAST, TAU_SLOW = 0.05, 0.08
+
+
+def by_rotor_lag(motor_tau: float, fast: float, slow: float) -> float:
+    """A bundled gain for rotors of lag ``motor_tau`` (s): ``fast`` up to TAU_FAST, ``slow``
+    from TAU_SLOW, linear between (a law's loop must stay inside the rotors' bandwidth)."""
+    f = min(1.0, max(0.0, (motor_tau - TAU_FAST) / (TAU_SLOW - TAU_FAST)))
+    return fast + f * (slow - fast)
 
 
 def ranged(default, rng=None, **more):

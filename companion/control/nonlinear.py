@@ -33,7 +33,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from companion.control.base import BOUND, GAIN, AttitudeSetpoint, LawBase, Wrench, ranged
+from companion.control.base import (BOUND, GAIN, AttitudeSetpoint, LawBase, Wrench, by_rotor_lag,
+                                    ranged)
 from companion.estimate import Estimate
 
 __all__ = ["NonlinearGains", "NonlinearController", "tilt_prioritised_target", "for_airframe",
@@ -185,9 +186,8 @@ class NonlinearController(LawBase):
 
 
 #: the bundled outer-loop gain (1/s) on fast rotors (lag ≤ TAU_FAST) and on slow ones
-#: (lag ≥ TAU_SLOW)
+#: (lag ≥ TAU_SLOW, companion/control/base.py)
 KP_FAST, KP_SLOW = 9.0, 7.0
-TAU_FAST, TAU_SLOW = 0.05, 0.08  # s
 
 
 def outer_gain(motor_tau: float) -> float:
@@ -207,8 +207,7 @@ def outer_gain(motor_tau: float) -> float:
     quad-650 (0.178 s)                 ·     ·    83     ·    52     ·   of 103 (9: 5 crashes)
     quad-offboard and quad-650       103   114   183     ·     ·     ·   of 206
     """
-    f = min(1.0, max(0.0, (motor_tau - TAU_FAST) / (TAU_SLOW - TAU_FAST)))
-    return KP_FAST + f * (KP_SLOW - KP_FAST)
+    return by_rotor_lag(motor_tau, KP_FAST, KP_SLOW)
 
 
 def for_airframe(airframe) -> NonlinearController:

@@ -24,8 +24,9 @@ tilt vanishes, so no division by zero at level. The paper's conclusion suggests 
 term: ``K_IH ∫ α_H (cos β_H, sin β_H) dt`` and ``K_Iz ∫ ψ dt``, each component bounded by
 ``i_max`` (N·m) and run only while its error is under ``i_range`` (integral separation). The
 gains' class leaves it off (the paper's PD); the bundled law (:func:`for_airframe`) runs it with
-the integral time ``T_I``, the bound and the separation of :meth:`TiltPdGains.for_inertia`. Units: K_PH, K_Pz in N·m/rad; K_DH, K_Dz in N·m·s/rad. The paper
-gives no gain values; the defaults are sized for the 1.25 kg quad on a 50 Hz, 20 ms loop.
+the integral time ``T_I``, the bound and the separation of :meth:`TiltPdGains.for_inertia`.
+Units: K_PH, K_Pz in N·m/rad; K_DH, K_Dz in N·m·s/rad. The paper gives no gain values; the
+defaults are sized for the 1.25 kg quad on a 50 Hz, 20 ms loop.
 Outputs ``Mx, My, Mz`` (N·m, body FRD); thrust is passed through.
 """
 
@@ -138,7 +139,7 @@ class TiltPdController(LawBase):
 
 def for_airframe(airframe) -> TiltPdController:
     """The bundled ``quaternion`` law: ωn = 5 rad/s, ζ = 0.8 (tuned as companion/registry.py
-    says; grid ωn 3.5–7 × ζ 0.5–1.1, worst recovery 0.74 s), with an integral of time
-    ``T_I`` (below)."""
+    says; grid ωn 3.5–7 × ζ 0.5–1.1, worst recovery 0.74 s), with the integral time ``T_I``
+    (tuned on the PD alone; the envelope's weak-motor flights need the integral)."""
     return TiltPdController(TiltPdGains.for_inertia(airframe.inertia, wn=5.0, zeta=0.8,
                                                     t_i=T_I))

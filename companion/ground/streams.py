@@ -35,7 +35,8 @@ right after the ACK, at the next service of the links):
   (MAVProxy): HOME_POSITION;
 - MAV_CMD_SET_MESSAGE_INTERVAL (param1 the message id, param2 the interval µs, −1 off, 0 the
   default): a stream of :data:`STREAMS`; below one frame (20 ms) it is sent every frame and
-  the interval is taken as 20 ms (ACCEPTED, with a STATUSTEXT naming the rate it gets). The HEARTBEAT's 1 Hz and the messages sent on request only
+  the interval is taken as 20 ms (ACCEPTED, with a STATUSTEXT naming the rate it gets). The
+  HEARTBEAT's 1 Hz and the messages sent on request only
   (AUTOPILOT_VERSION, PROTOCOL_VERSION, AVAILABLE_MODES, MESSAGE_INTERVAL) are DENIED, as is
   a message this vehicle never sends, or one over the budget;
 - MAV_CMD_GET_MESSAGE_INTERVAL (param1 the message id): MESSAGE_INTERVAL, the interval in µs,

@@ -15,6 +15,7 @@ from pymavlink import mavutil
 
 from companion import registry
 from companion.assembly import CompanionSpec, build_node
+from companion.control.tilt_pd import T_I
 from companion.ground.parameters import NOT_SAVED
 from companion.param_file import END_LINE, ParamFile, write_atomic
 from companion.params import ParamError
@@ -92,9 +93,10 @@ def test_ranges_follow_the_airframe_so_each_holds_its_own_tuned_gains():
         small.set("TPD_K_PH", kbig * 2)  # fine on the big quad, 25× the small one's
 
 
-def test_an_optional_integral_is_bounded_by_its_loops_gain_and_zero_stays_allowed():
+def test_an_integral_is_bounded_by_its_loops_gain_and_zero_stays_allowed():
     params = _node().params
-    assert params.get("TPD_K_IH") == 0.0
+    # the bundled quaternion law's integral time T_I (issue 16's weak motors)
+    assert params.get("TPD_K_IH") == pytest.approx(params.get("TPD_K_PH") / T_I)
     assert params.params["TPD_K_IH"].hi == pytest.approx(10 * params.get("TPD_K_PH"))
     assert params.set("TPD_K_IH", 0.5) == 0.5 and params.set("TPD_K_IH", 0.0) == 0.0
     assert params.params["TPD_I_MAX"].lo == 0.0  # an integrator limit may be 0, never < 0

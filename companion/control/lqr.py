@@ -28,7 +28,7 @@ axis its state gains ``ξ = ∫(−e) dt`` (``ξ̇ = −e``), the model becomes 
 model does not know (a motor whose learned gain is a few tenths of a percent off, a centre of
 mass off the middle) then leaves no steady error; without it the error is ``M / K_e``. Small
 ``q_int`` leaves the other two poles where they were and adds a slow real one (the bundled
-``Q_INT`` on quad-1250: poles −3.67 ± 3.37j and −0.71 rad/s, against −3.69 ± 3.36j without).
+``Q_INT`` on quad-1250: poles −3.68 ± 3.36j and −0.32 rad/s, against −3.69 ± 3.36j without).
 ξ runs only while ``|e| < i_range`` (integral separation, as the PID's), and ``K_ξ ξ`` is held
 within the moment of an ``I_ANGLE`` error, ``K_e I_ANGLE``.
 """
@@ -53,9 +53,11 @@ WEIGHT = {"rel": (0.01, 100.0)}  # a weight of the cost: a 100th to 100 times it
 
 #: kg·m², the inertia (quad-1250's) the bundled weights were tuned on
 TUNED_INERTIA: Vec3 = (0.0232, 0.0232, 0.0468)
-#: 1/(rad²·s²), the bundled law's weight on ∫e: half of q_angle, an integral pole at
-#: −0.71 rad/s on roll and pitch (K_e / K_ξ = 1.7 s, the quaternion law's T_I is 1.5 s)
-Q_INT: Vec3 = (0.5, 0.5, 0.25)
+#: 1/(rad²·s²), the bundled law's weight on ∫e: a tenth of q_angle, an integral pole at
+#: −0.32 rad/s on roll and pitch (K_e / K_ξ = 3.5 s). It also stiffens K_e: at 0.5 (pole
+#: −0.71) quad-650's 10° roll step overshot 21 % against 15 % without (tests/testbed/
+#: test_envelope.py); at 0.1 18 %, and the weak-motor flights still all pass
+Q_INT: Vec3 = (0.1, 0.1, 0.05)
 #: rad, the integral's moment is held within K_e times this error
 I_ANGLE = 0.2
 

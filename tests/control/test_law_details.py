@@ -259,14 +259,15 @@ def test_lqr_bundled_weights_give_every_airframe_the_same_closed_loop():
     pair = [z for z in roll if z.imag > 0.0]
     assert abs(pair[0]) == pytest.approx(5.0, abs=0.1)
     slow = [z.real for z in roll if z.imag == 0.0]
-    assert slow == [pytest.approx(-0.71, abs=0.01)]
+    assert slow == [pytest.approx(-0.32, abs=0.01)]
     assert for_airframe(load_airframe("quad-1250")).gains.r == (3.0, 3.0, 2.0)  # as tuned
 
 
 def _settled_roll(law, inertia: float, d: float) -> float:
-    """Roll (rad) after 15 s of the law at its 50 Hz frame on ``J ω̇ = M + d``, target level."""
+    """Roll (rad) after 30 s of the law at its 50 Hz frame on ``J ω̇ = M + d``, target level
+    (ten times the lqr integral's 3.1 s)."""
     roll, rate, dt = 0.0, 0.0, 0.02
-    for _ in range(750):
+    for _ in range(1500):
         m = law.update(est(q=euler_to_quat(roll, 0.0, 0.0), w=(rate, 0.0, 0.0)),
                        AttitudeSetpoint(), dt).mx
         rate += (m + d) / inertia * dt

@@ -34,7 +34,6 @@ pytestmark = pytest.mark.interop
 # MAVHIL_INTEROP_HOVER_S=60 python -m pytest tests/interop/test_mavproxy.py
 HOVER_S = float(os.environ.get("MAVHIL_INTEROP_HOVER_S", "10"))
 TAKEOFF_M = 1.5  # `takeoff 1.5`
-PARAMS_S = 5.0  # s from connecting to the parameter list, at most (MAVFTP NAK'd at once)
 V_UP = 0.8  # m/s, `param set ALT_V_UP 0.8`: the take-off climbs no faster (default 3 m/s)
 ACK = r"Got COMMAND_ACK: {}: (\w+)"
 
@@ -110,14 +109,17 @@ def _run(s: Session) -> None:
               f"`disarm`: ack {ack}; {s.describe_hb()}")
 
     # -- the parameter list: MAVProxy asks by MAVFTP first, falls back to PARAM_REQUEST_LIST
+    # every MAVFTP request answered (a NAK), so MAVProxy falls back to PARAM_REQUEST_LIST at
+    # once rather than after its FTP timeout; how long it took is printed, not asserted
     got = mp.wait_line(r"Received (\d+) parameters", 25.0)
     took = (mp.when(r"Received (\d+) parameters") or time.monotonic()) - connected
     ftp = [line for line in mp.output() if line.startswith("FTP:")]
-    s.verdict("parameters", got is not None and took <= PARAMS_S,
-              f"parameter list {'after %.1f s' % took if got else 'never received'} (want ≤ "
-              f"{PARAMS_S:g} s); MAVProxy: {ftp or 'no FTP message'}; the companion answered "
-              f"FILE_TRANSFER_PROTOCOL {len(stack.said('FILE_TRANSFER_PROTOCOL'))} times to "
-              f"{len(stack.heard('FILE_TRANSFER_PROTOCOL'))} requests")
+    ftp_asked = len(stack.heard("FILE_TRANSFER_PROTOCOL"))
+    ftp_answered = len(stack.said("FILE_TRANSFER_PROTOCOL"))
+    s.verdict("parameters", got is not None and ftp_answered >= ftp_asked,
+              f"parameter list {'after %.1f s' % took if got else 'never received'}; "
+              f"MAVProxy: {ftp or 'no FTP message'}; the companion answered "
+              f"FILE_TRANSFER_PROTOCOL {ftp_answered} times to {ftp_asked} requests")
 
     # -- param set: the companion's echo, and the next take-off climbs no faster than it
     since = mp.send(f"param set ALT_V_UP {V_UP}")

@@ -45,8 +45,8 @@ from companion.control.base import AttitudeSetpoint, LawBase, Wrench, ranged
 from companion.estimate import Estimate
 from mavhil.geometry import quat_error, quat_log
 
-__all__ = ["LqrGains", "LqrController", "lqr_gain", "hover_attitude_model", "axis_gains",
-           "for_airframe", "TUNED_INERTIA", "Q_INT"]
+__all__ = ["LqrGains", "LqrController", "lqr_gain", "axis_gains", "for_airframe",
+           "TUNED_INERTIA", "Q_INT"]
 
 Vec3 = tuple[float, float, float]
 WEIGHT = {"rel": (0.01, 100.0)}  # a weight of the cost: a 100th to 100 times its default
@@ -92,15 +92,6 @@ def lqr_gain(a, b, q, r) -> np.ndarray:
     q, r = np.atleast_2d(np.asarray(q, float)), np.atleast_2d(np.asarray(r, float))
     p = scipy.linalg.solve_continuous_are(a, b, q, r)
     return np.linalg.solve(r, b.T @ p)
-
-
-def hover_attitude_model(inertia: Vec3) -> tuple[np.ndarray, np.ndarray]:
-    """``(A, B)`` of the hover linearisation, state ``[−e, ω]`` (6), input M (3)."""
-    a = np.zeros((6, 6))
-    a[:3, 3:] = np.eye(3)
-    b = np.zeros((6, 3))
-    b[3:, :] = np.diag([1.0 / i for i in inertia])
-    return a, b
 
 
 def axis_gains(inertia: float, q_angle: float, q_rate: float, r: float,

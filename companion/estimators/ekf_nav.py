@@ -442,14 +442,7 @@ class NavEkf:
         x = self.x.copy()
         x[2] = x[BB] - hb
         x[5] = 0.0
-        P = self._ekf.P
-        for i in (2, 5):
-            P[i, :] = 0.0
-            P[:, i] = 0.0
-        P[2, 2] = c.baro_noise ** 2
-        P[5, 5] = c.p0_vel ** 2
-        self._ekf.P = P
-        self._set_x(x)
+        self._restart(x, ((2, c.baro_noise), (5, c.p0_vel)))
         self._baro_bad_s = 0.0
         self._height_resets += 1
 
@@ -465,10 +458,10 @@ class NavEkf:
             return
         mismatch = self._vm.mismatch_deg()
         if self._confirms_left > 0:
-            again = mismatch > c.confirm_deg and not self._accel_off
-            self._confirms_left = self._confirms_left - 1 if again else 0
-            if again:
-                self._match_realign(gps, m_b, confirms=self._confirms_left)
+            if mismatch > c.confirm_deg and not self._accel_off:
+                self._match_realign(gps, m_b, confirms=self._confirms_left - 1)
+            else:
+                self._confirms_left = 0
             return
         # an accelerometer 20° off "up" in level flight: the re-levelling's case, not this
         far = mismatch > c.realign_deg and not self._accel_off
@@ -489,21 +482,25 @@ class NavEkf:
         self._reset_attitude(accel_mag_quat(f_b, m_b, c.mag_w, method="triad",
                                             gravity=c.gravity), gps)
 
+    def _restart(self, x, spreads) -> None:
+        """Take the state ``x``; the states of ``spreads`` (pairs of an index or a slice and its
+        1σ) start afresh: uncorrelated with any other, each with that spread."""
+        P = self._ekf.P
+        for which, _ in spreads:
+            P[which, :] = 0.0
+            P[:, which] = 0.0
+        for which, sigma in spreads:
+            for i in np.arange(N)[which].reshape(-1):
+                P[i, i] = sigma ** 2
+        self._ekf.P = P
+        self._set_x(x)
+
     def _reset_attitude(self, q, gps, sigma: float = 0.03) -> None:
         """Take the attitude ``q``; velocity, both biases and the wind start afresh (the
         velocity from ``gps`` when it has one)."""
         c = self.config
         x = self.x.copy()
         x[Q_] = q
-        P = self._ekf.P
-        for sl in (Q_, V_, BG, BA, W_):
-            P[sl, :] = 0.0
-            P[:, sl] = 0.0
-        P[Q_, Q_] = np.eye(4) * sigma ** 2
-        P[V_, V_] = np.eye(3) * c.p0_vel ** 2
-        P[BG, BG] = np.eye(3) * c.p0_gyro_bias ** 2
-        P[BA, BA] = np.eye(3) * c.p0_accel_bias ** 2
-        P[W_, W_] = np.eye(2) * c.p0_wind ** 2
         x[BG] = 0.0  # a bias learned while the attitude was this far off is meaningless
         x[BA] = 0.0
         x[W_] = 0.0  # what the drag model explained with the wrong attitude
@@ -511,8 +508,8 @@ class NavEkf:
             x[3], x[4] = gps.v_w[0], gps.v_w[1]
             if math.isfinite(gps.v_w[2]):
                 x[5] = gps.v_w[2]
-        self._ekf.P = P
-        self._set_x(x)
+        self._restart(x, ((Q_, sigma), (V_, c.p0_vel), (BG, c.p0_gyro_bias),
+                          (BA, c.p0_accel_bias), (W_, c.p0_wind)))
         self._realigned += 1
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)  # it integrated the old attitude
         self._far_match = False

@@ -116,16 +116,16 @@ class Commands:
 
     def set_mode_message(self, msg) -> None:
         """SET_MODE (the message): as DO_SET_MODE, acknowledged with command 11 (module doc)."""
-        sender = (msg.get_srcSystem(), msg.get_srcComponent())
-        if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        main, sub = _main_and_sub(msg.custom_mode, self.node.mode_numbers)
+        cmd = Command(SET_MODE_ID, (float(msg.base_mode), main, sub, 0.0, 0.0, 0.0, 0.0), None,
+                      (msg.get_srcSystem(), msg.get_srcComponent()))
+        if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            result = self._set_mode(cmd)
+        else:
             # one STATUSTEXT (50 characters): the flag is MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
             self.side.text(4, f"Mode refused: base_mode {msg.base_mode} has no custom mode")
             result = DENIED
-        else:
-            main, sub = _main_and_sub(msg.custom_mode, self.node.mode_numbers)
-            result = self._set_mode(Command(SET_MODE_ID, (float(msg.base_mode), main, sub,
-                                                          0.0, 0.0, 0.0, 0.0), None, sender))
-        self._ack(Command(SET_MODE_ID, (0.0,) * 7, None, sender), result)
+        self._ack(cmd, result)
 
     def _ack(self, cmd: Command, result: int) -> None:
         link = self.side.link

@@ -40,6 +40,8 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
+from mavhil.jit import jit_enabled
+
 __all__ = ["compile_flight", "jit_enabled", "cache_dir", "HYPOT_SOURCE"]
 
 #: CPython's math.hypot for four finite or infinite arguments, as numba compiles it
@@ -129,11 +131,6 @@ def templated(source: str) -> tuple[str, tuple[float, ...]]:
 
     head, sep, body = source.partition("):\n")
     return head + ", K" + sep + _FLOAT.sub(constant, body), tuple(values)
-
-
-def jit_enabled() -> bool:
-    """False when ``MAVHIL_JIT`` is 0 (or off/false/no): the plant keeps the Python loop."""
-    return os.environ.get("MAVHIL_JIT", "1").strip().lower() not in ("0", "off", "false", "no")
 
 
 def cache_dir() -> Path:

@@ -56,6 +56,7 @@ from scipy.stats import chi2
 
 from companion.estimate import Estimate, EstimatorHealth
 from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite, wrap_pi
+from companion.estimators.kalman_jit import kernels
 from companion.estimators.quest import accel_mag_quat
 from companion.estimators.velmatch import VelocityMatcher
 from mavhil.geometry import IDENTITY, quat_exp, quat_mul, quat_rotate_inv, quat_to_euler
@@ -213,7 +214,8 @@ def mag_yaw(m_b, roll: float, pitch: float, mag_w) -> float:
     return wrap_pi(math.atan2(mag_w[1], mag_w[0]) - math.atan2(y1, x2))
 
 
-def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, int]:
+def gated_fuse(ekf: ExtendedKalmanFilter, blocks, kernels: dict | None = None
+               ) -> tuple[list[bool], float, int]:
     """One EKF update for several measurement blocks ``(z, H, h, R, gate, angle)``.
 
     ``H`` is the block's Jacobian rows, ``h`` its predicted measurement at the current state,
@@ -224,8 +226,11 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, in
     block never touches the state: the distances are computed from the prior, the failing
     blocks dropped (their rows and columns of S), and the rest fused in one update
     (:func:`_kalman_update`). Returns the accepted flags, the largest ``d²/gate`` seen, and
-    how many blocks were rejected.
+    how many blocks were rejected. With ``kernels`` (kalman_jit.kernels()) the arithmetic is
+    the compiled ``fuse``'s: the same equations (:func:`_fuse_compiled`).
     """
+    if kernels is not None:
+        return _fuse_compiled(ekf, blocks, kernels["fuse"])
     if len(blocks) == 1:
         b = blocks[0]
         H, R = b[1], b[3]
@@ -274,6 +279,35 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks) -> tuple[list[bool], float, in
         _kalman_update(ekf, H[keep], PHT[:, keep], S[np.ix_(keep, keep)], R[np.ix_(keep, keep)],
                        [y[j] for j in keep])
     return ok, worst, rejected
+
+
+def _fuse_compiled(ekf: ExtendedKalmanFilter, blocks, fuse) -> tuple[list[bool], float, int]:
+    """:func:`gated_fuse` by the compiled kernel (kalman_kernels.fuse): the blocks' rows, noise
+    and residuals stacked, x and P updated unless every block was rejected."""
+    if len(blocks) == 1:
+        b = blocks[0]
+        H, R, y = b[1], b[3], b[0] - b[2]
+    else:
+        H = np.concatenate([b[1] for b in blocks])
+        n = H.shape[0]
+        R = np.zeros((n, n))
+        i = 0
+        for b in blocks:
+            m = b[1].shape[0]
+            R[i:i + m, i:i + m] = b[3]
+            i += m
+        y = np.concatenate([b[0] - b[2] for b in blocks])
+    k = len(blocks)
+    ok = np.zeros(k, dtype=np.bool_)
+    x, P = ekf.x[:, 0].copy(), ekf.P.copy()
+    worst, rejected = fuse(x, P, np.ascontiguousarray(H, dtype=float),
+                           np.ascontiguousarray(R, dtype=float), np.array(y, dtype=float),
+                           np.array([b[1].shape[0] for b in blocks], dtype=np.int64),
+                           np.array([b[4] for b in blocks], dtype=float),
+                           np.array([b[5] for b in blocks], dtype=np.bool_), ok)
+    if rejected < k:
+        ekf.x, ekf.P = x.reshape(-1, 1), P
+    return ok.tolist(), worst, rejected
 
 
 def _kalman_update(ekf: ExtendedKalmanFilter, H, PHT, S, R, y: list) -> None:
@@ -364,6 +398,7 @@ class AttitudeEkf:
         self.config = config
         self._gate3 = float(chi2.ppf(config.gate_p, 3))
         self._gate1 = float(chi2.ppf(config.gate_p, 1))
+        self._kernels = kernels()  # compiled covariance arithmetic, or None: numpy's
         self.reset()
 
     def reset(self, q0=None) -> None:
@@ -407,14 +442,17 @@ class AttitudeEkf:
         F = np.array(Fl).reshape(7, 7)
         # process noise: gyro white noise through ∂q'/∂b (same map as −ω), bias random walk:
         # Q = [σ_g² G Gᵀ, 0; 0, σ_b² dt I]
-        P = dot(dot(F, ekf.P), F.T)
-        G = F[:4, 4:]
-        P[:4, :4] += (c.gyro_noise ** 2) * dot(G, G.T)
         qb = c.bias_walk ** 2 * dt
-        P[4, 4] += qb
-        P[5, 5] += qb
-        P[6, 6] += qb
-        ekf.P = P
+        if self._kernels is not None:
+            ekf.P = self._kernels["propagate_attitude"](ekf.P, F, c.gyro_noise ** 2, qb)
+        else:
+            P = dot(dot(F, ekf.P), F.T)
+            G = F[:4, 4:]
+            P[:4, :4] += (c.gyro_noise ** 2) * dot(G, G.T)
+            P[4, 4] += qb
+            P[5, 5] += qb
+            P[6, 6] += qb
+            ekf.P = P
         b0, b1, b2 = x[4], x[5], x[6]
         # q' is normalised, but P needs no projection once it has been projected: with no
         # variance along q before, F P Fᵀ + Q has none along q' either (Fᵀ q' = [q; 0], as
@@ -451,6 +489,9 @@ class AttitudeEkf:
         if not project:
             return
         self._p_projected = True
+        if self._kernels is not None:
+            ekf.P = self._kernels["project_unit"](ekf.P, w, qx, qy, qz, n)
+            return
         # J = blockdiag((I − q qᵀ) / n, I)
         ww, wx, wy, wz = w * w, w * qx, w * qy, w * qz
         xx, xy, xz, yy, yz, zz = qx * qx, qx * qy, qx * qz, qy * qy, qy * qz, qz * qz
@@ -466,7 +507,7 @@ class AttitudeEkf:
         ekf.P = 0.5 * (P + P.T)
 
     def _fuse(self, blocks) -> list[bool]:
-        ok, worst, rejected = gated_fuse(self._ekf, blocks)
+        ok, worst, rejected = gated_fuse(self._ekf, blocks, self._kernels)
         self._ratio = worst
         self._rejected += rejected
         if any(ok):

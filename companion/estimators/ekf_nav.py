@@ -64,6 +64,7 @@ from companion.estimators.altitude import BaroAltitude
 from companion.estimators.quest import accel_mag_quat
 from companion.estimators.velmatch import VelocityMatcher
 from companion.estimators.base import DEFAULT_MAG_NED, GRAVITY, finite
+from companion.estimators.kalman_jit import kernels
 from companion.estimators.ekf_attitude import H_dir, H_yaw, gated_fuse, h_dir, h_yaw, \
     mag_yaw, quat_exp_jacobian, _lmat, _rmat
 from mavhil.geometry import (IDENTITY, quat_canonical, quat_exp, quat_mul, quat_normalize,
@@ -195,6 +196,7 @@ class NavEkf:
     def __init__(self, config: NavEkfConfig = NavEkfConfig()):
         self.config = config
         self._gates = {k: float(chi2.ppf(config.gate_p, k)) for k in (1, 2, 3, 5, 6)}
+        self._kernels = kernels()  # the compiled gated update, or None: numpy's
         self.reset()
 
     def reset(self) -> None:
@@ -280,7 +282,7 @@ class NavEkf:
     def _fuse(self, blocks) -> list[bool]:
         if not blocks:
             return []
-        ok, worst, rejected = gated_fuse(self._ekf, blocks)
+        ok, worst, rejected = gated_fuse(self._ekf, blocks, self._kernels)
         self._ratio = worst
         self._rejected += rejected
         if any(ok):

@@ -1,0 +1,47 @@
+"""The compiled EKF kernels (kalman_kernels.py), loaded when an EKF is built, or None.
+
+:func:`kernels` imports numba and the kernels the first time an EKF is built (compiled on a
+machine's first run, then loaded from numba's cache) and calls each once, so a companion's
+first frame does not wait for them; numba is imported here and nowhere else in the companion
+(``mavhil companion --help`` and ``import companion.node`` never load it). ``MAVHIL_JIT=0``,
+no numba, or any failure to compile gives None, and the EKFs keep their numpy arithmetic
+(ekf_attitude.py): the same equations, different rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mavhil.jit import jit_enabled
+
+__all__ = ["kernels"]
+
+_COMPILED: dict | None = None
+_TRIED = False
+
+
+def kernels() -> dict | None:
+    """``{"fuse", "propagate_attitude", "project_unit"}`` compiled and warmed up (loaded from
+    numba's cache after the first time), or None: no numba, ``MAVHIL_JIT=0``, or a failure."""
+    global _COMPILED, _TRIED
+    if not _TRIED:
+        _TRIED = True
+        if jit_enabled():
+            try:
+                _COMPILED = _compile()
+            except Exception:  # no numba, no cache, a numba that cannot compile these
+                _COMPILED = None
+    return _COMPILED
+
+
+def _compile() -> dict:
+    from companion.estimators import kalman_kernels as k  # imports numba
+    out = {"fuse": k.fuse, "propagate_attitude": k.propagate_attitude,
+           "project_unit": k.project_unit}
+    P = np.eye(7)
+    out["fuse"](np.zeros(7), P.copy(), np.eye(3, 7), np.eye(3), np.zeros(3),
+                np.array([3], dtype=np.int64), np.array([1.0]), np.array([False]),
+                np.zeros(1, dtype=np.bool_))
+    out["propagate_attitude"](P, np.eye(7), 1e-6, 1e-8)
+    out["project_unit"](P, 1.0, 0.0, 0.0, 0.0, 1.0)
+    return out

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["Estimate", "EstimatorHealth"]
+__all__ = ["Estimate", "EstimatorHealth", "with_height"]
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -33,3 +33,10 @@ class Estimate:
     altitude: float | None = None  # m above the start point (= −p_w.z when p_w is known)
     climb_rate: float | None = None  # m/s, up positive
     health: EstimatorHealth = field(default_factory=EstimatorHealth)
+
+
+def with_height(est: Estimate, altitude: float | None, climb_rate: float | None) -> Estimate:
+    """``est`` with its altitude and climb rate replaced: ``dataclasses.replace`` without its
+    per-field introspection (a few µs, several times a frame before the setpoint)."""
+    return Estimate(est.t, est.q_wb, est.omega_b, est.gyro_bias_b, est.p_w, est.v_w, altitude,
+                    climb_rate, est.health)

@@ -35,7 +35,7 @@ from companion.control import (AltitudeController, AltitudeGains, AltitudeSetpoi
                                PositionController, PositionGains, PositionSetpoint, Wrench,
                                stick_to_tilt)
 from companion.control.pilot import attitude_to_stick
-from companion.estimate import Estimate
+from companion.estimate import Estimate, with_height
 from companion.estimators.altitude import AltitudeEstimator
 from companion.estimators.deferred import DeferredCorrection
 from companion.estimators.delay import DelayCompensator
@@ -297,7 +297,7 @@ class FlightStack:
         est = self._estimation.estimate(frame, dt)
         if est.altitude is None:
             alt = self.altitude.update(frame, dt, est.q_wb)
-            est = replace(est, altitude=alt.altitude, climb_rate=alt.climb_rate)
+            est = with_height(est, alt.altitude, alt.climb_rate)
         return est
 
     def battery_lost(self) -> None:
@@ -343,7 +343,7 @@ class FlightStack:
             up = self.vertical.predict(est, self.latency,
                                        climb_acceleration(est.q_wb, frame.imu.accel_b),
                                        None if now is None else now.thrust)
-            ctl_est = replace(ctl_est, altitude=up.altitude, climb_rate=up.climb_rate)
+            ctl_est = with_height(ctl_est, up.altitude, up.climb_rate)
         target = self._setpoint(ctl_est, mode, pilot, dt)
         wrench = self.law.update(ctl_est, target, dt)
         if self._spin_up_t is not None and self._spin_up_probe and frame.rotor_speeds:

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from collections import deque
-from dataclasses import replace
 
 from companion.estimate import Estimate
 from mavhil.geometry import quat_exp
@@ -115,5 +114,6 @@ class DelayCompensator:
         alt = est.altitude
         if alt is not None and est.climb_rate is not None:
             alt = alt + est.climb_rate * latency
-        return replace(est, t=est.t + latency, q_wb=q, omega_b=(wx, wy, wz), p_w=p,
-                       altitude=alt)
+        # all fields given: dataclasses.replace's introspection costs µs before the setpoint
+        return Estimate(est.t + latency, q, (wx, wy, wz), est.gyro_bias_b, p, est.v_w, alt,
+                        est.climb_rate, est.health)

@@ -24,9 +24,8 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from collections import deque
-from dataclasses import replace
 
-from companion.estimate import Estimate
+from companion.estimate import Estimate, with_height
 
 __all__ = ["VerticalPredictor", "climb_acceleration"]
 
@@ -73,7 +72,7 @@ class VerticalPredictor:
                 est.climb_rate is None:
             return est
         if a_up is None or not math.isfinite(a_up) or not self._cmds:
-            return replace(est, altitude=est.altitude + est.climb_rate * latency)
+            return with_height(est, est.altitude + est.climb_rate * latency, est.climb_rate)
         cmds = self._cmds
         times = [c[0] for c in cmds]
         last = len(times) - 1
@@ -99,4 +98,4 @@ class VerticalPredictor:
             alt += (climb + 0.5 * h * acc) * h
             climb += acc * h
             tau += h
-        return replace(est, altitude=alt, climb_rate=climb)
+        return with_height(est, alt, climb)

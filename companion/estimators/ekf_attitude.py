@@ -40,7 +40,10 @@ than the rest of a frame's filter (the closed-loop benchmark runs this at 50 Hz 
 budget for the whole companion): it recomputes ``P Hᵀ`` and S, which the χ² gate has already
 formed, inverts S through scipy.linalg.inv's argument checks, and deep-copies z and copies x
 and P into ``z``/``x_post``/``P_post``, which nothing here reads. The predict was already
-written out (``P ← F P Fᵀ + Q`` with F from :func:`_transition`).
+written out (``P ← F P Fᵀ + Q`` with F from :func:`_transition`). With numba, the
+prediction's ``F P Fᵀ + Q``, the gated update and the projection of P through the quaternion's
+normalisation run as compiled loops instead (kalman_kernels.py: the same equations, held to
+these to 1e-12); filterpy's ``S``, ``SI``, ``K`` are then not kept.
 """
 
 from __future__ import annotations
@@ -214,7 +217,7 @@ def mag_yaw(m_b, roll: float, pitch: float, mag_w) -> float:
     return wrap_pi(math.atan2(mag_w[1], mag_w[0]) - math.atan2(y1, x2))
 
 
-def gated_fuse(ekf: ExtendedKalmanFilter, blocks, kernels: dict | None = None
+def gated_fuse(ekf: ExtendedKalmanFilter, blocks, compiled: dict | None = None
                ) -> tuple[list[bool], float, int]:
     """One EKF update for several measurement blocks ``(z, H, h, R, gate, angle)``.
 
@@ -226,11 +229,11 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks, kernels: dict | None = None
     block never touches the state: the distances are computed from the prior, the failing
     blocks dropped (their rows and columns of S), and the rest fused in one update
     (:func:`_kalman_update`). Returns the accepted flags, the largest ``d²/gate`` seen, and
-    how many blocks were rejected. With ``kernels`` (kalman_jit.kernels()) the arithmetic is
+    how many blocks were rejected. With ``compiled`` (kalman_jit.kernels()) the arithmetic is
     the compiled ``fuse``'s: the same equations (:func:`_fuse_compiled`).
     """
-    if kernels is not None:
-        return _fuse_compiled(ekf, blocks, kernels["fuse"])
+    if compiled is not None:
+        return _fuse_compiled(ekf, blocks, compiled["fuse"])
     if len(blocks) == 1:
         b = blocks[0]
         H, R = b[1], b[3]

@@ -66,6 +66,21 @@ def _inverse(A: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _product(A: np.ndarray, B: np.ndarray, transpose_b: bool) -> np.ndarray:
+    """``A B`` (``A Bᵀ`` with ``transpose_b``), each element summed over j in ascending
+    order."""
+    cols = B.shape[0] if transpose_b else B.shape[1]
+    out = np.empty((A.shape[0], cols))
+    for r in range(A.shape[0]):
+        for c in range(cols):
+            s = 0.0
+            for j in range(A.shape[1]):
+                s += A[r, j] * (B[c, j] if transpose_b else B[j, c])
+            out[r, c] = s
+    return out
+
+
+@njit(cache=True)
 def _mahalanobis(y: np.ndarray, S: np.ndarray, i: int, m: int) -> float:
     """``y[i:i+m]ᵀ S[i:i+m, i:i+m]⁻¹ y[i:i+m]``: 1 to 3 rows by the adjugate (as
     ekf_attitude._mahalanobis), more by the inverse."""
@@ -100,22 +115,8 @@ def fuse(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray, y: np.ndarr
     y = z − h(x) (m, wrapped here where ``angles``); ``sizes``, ``gates``, ``angles``, one
     entry a block; ``ok`` (a block each) is set to the verdicts. Returns ``(worst d²/gate,
     blocks rejected)``."""
-    n = P.shape[0]
-    m = H.shape[0]
-    PHT = np.zeros((n, m))
-    for r in range(n):
-        for c in range(m):
-            s = 0.0
-            for j in range(n):
-                s += P[r, j] * H[c, j]
-            PHT[r, c] = s
-    S = np.empty((m, m))
-    for r in range(m):
-        for c in range(m):
-            s = 0.0
-            for j in range(n):
-                s += H[r, j] * PHT[j, c]
-            S[r, c] = s + R[r, c]
+    PHT = _product(P, H, True)
+    S = _product(H, PHT, False) + R
     worst = 0.0
     rejected = 0
     kept = 0
@@ -178,13 +179,7 @@ def _kalman_update(x, P, H, R, y, PHT, S, rows) -> None:
             for j in range(k):
                 s += K[r, j] * H[rows[j], c]
             A[r, c] -= s
-    AP = np.empty((n, n))
-    for r in range(n):
-        for c in range(n):
-            s = 0.0
-            for j in range(n):
-                s += A[r, j] * P[j, c]
-            AP[r, c] = s
+    AP = _product(A, P, False)
     KR = np.empty((n, k))
     for r in range(n):
         for c in range(k):
@@ -206,20 +201,7 @@ def _kalman_update(x, P, H, R, y, PHT, S, rows) -> None:
 @njit(cache=True)
 def propagate_attitude(P: np.ndarray, F: np.ndarray, gyro_var: float, bias_var: float):
     """``F P Fᵀ + Q`` (module docstring) for the attitude EKF's 7 states: a new matrix."""
-    FP = np.empty((7, 7))
-    for r in range(7):
-        for c in range(7):
-            s = 0.0
-            for j in range(7):
-                s += F[r, j] * P[j, c]
-            FP[r, c] = s
-    out = np.empty((7, 7))
-    for r in range(7):
-        for c in range(7):
-            s = 0.0
-            for j in range(7):
-                s += FP[r, j] * F[c, j]
-            out[r, c] = s
+    out = _product(_product(F, P, False), F, True)
     for r in range(4):
         for c in range(4):
             s = 0.0
@@ -240,20 +222,7 @@ def project_unit(P: np.ndarray, w: float, qx: float, qy: float, qz: float, n: fl
     for r in range(4):
         for c in range(4):
             J[r, c] = ((1.0 if r == c else 0.0) - q[r] * q[c]) / n
-    JP = np.empty((7, 7))
-    for r in range(7):
-        for c in range(7):
-            s = 0.0
-            for j in range(7):
-                s += J[r, j] * P[j, c]
-            JP[r, c] = s
-    out = np.empty((7, 7))
-    for r in range(7):
-        for c in range(7):
-            s = 0.0
-            for j in range(7):
-                s += JP[r, j] * J[c, j]
-            out[r, c] = s
+    out = _product(_product(J, P, False), J, True)
     for r in range(7):
         for c in range(r + 1, 7):
             a = 0.5 * (out[r, c] + out[c, r])

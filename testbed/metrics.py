@@ -21,7 +21,8 @@ FLIGHT_METRICS: frozenset[str] = frozenset({
 
 SEGMENT_METRICS: dict[str, frozenset[str]] = {
     "tilt": frozenset({"settling_time_s", "rms_deg", "max_deg", "steady_state_deg",
-                       "max_tilt_deg", "rise_time_s", "overshoot_pct", "target_deg"}),
+                       "steady_state_change_deg", "max_tilt_deg", "rise_time_s",
+                       "overshoot_pct", "target_deg"}),
     "altitude": frozenset({"target_m", "start_m", "settling_time_s", "steady_state_error_m",
                            "rms_error_m", "max_error_m", "rise_time_s", "overshoot_pct"}),
     "position": frozenset({"rms_error_m", "max_error_m", "steady_state_error_m",

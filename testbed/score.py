@@ -9,7 +9,9 @@ per event, named by it). Signals, sampled once per radio frame from ``plant.trut
   default gains, pilot facing north), or the attitude the ground station streams. Yaw is not
   part of it (it is the pilot's heading hold). Metrics: ``settling_time_s`` (from the segment's
   start until the error stays within ``scoring.tilt_band_deg``; NaN if it never does),
-  ``rms_deg``, ``max_deg``, ``steady_state_deg`` (mean over the segment's last 0.5 s), and
+  ``rms_deg``, ``max_deg``, ``steady_state_deg`` (mean over the segment's last 0.5 s),
+  ``steady_state_change_deg`` (that minus the previous segment's: what the event left the
+  hold with, apart from the error it already had; absent for the first segment), and
   ``max_tilt_deg`` (of the body from level). When the target tilt steps by more than 1° at the
   segment's start, also ``rise_time_s`` (10 → 90 % of the response's final value, as
   ``stepinfo``: :func:`_rise`) and ``overshoot_pct`` (past the target) of the tilt projected
@@ -202,6 +204,17 @@ def _pct(xs, q: float) -> float:
     return float(s[min(len(s) - 1, int(q * len(s)))])
 
 
+def _steady_state_changes(segs: dict, cuts) -> None:
+    """Each segment's ``tilt.steady_state_change_deg``: its steady state minus the previous
+    segment's (an upset's recovery judged against the hover it interrupted, whose error the
+    estimator's floor already set: issue 16)."""
+    for (prev, _, _), (name, _, _) in zip(cuts, cuts[1:]):
+        before, after = segs[prev].get("tilt"), segs[name].get("tilt")
+        if before is not None and after is not None:
+            after["steady_state_change_deg"] = (after["steady_state_deg"]
+                                                - before["steady_state_deg"])
+
+
 def _target_axes(result: FlightResult, refs) -> np.ndarray:
     """The target thrust axis per frame: the reference's, the streamed attitude's, or the
     pilot's tilt."""
@@ -292,6 +305,7 @@ def score(result: FlightResult, thresholds: Thresholds = Thresholds()) -> dict:
             if refs is not None:
                 seg.update(_tracking_metrics(track, m, tail))
         segs[name] = seg
+    _steady_state_changes(segs, cuts)
 
     airborne = ~np.asarray(log.on_ground, bool)
     lat_ms = [x * 1e3 for x in result.latencies]

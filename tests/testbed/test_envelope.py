@@ -152,6 +152,10 @@ def test_a_real_upset_recovers_on_the_companions_own_estimate(estimator, seed):
     up = rep["segments"]["upset"]["tilt"]
     assert up["max_deg"] > 45.0  # the upset did happen
     assert up["settling_time_s"] <= 4.0 and up["steady_state_deg"] < 2.0
+    # back to the hover it had: the change of the held error (the envelope's upset criterion)
+    before = rep["segments"]["start"]["tilt"]["steady_state_deg"]
+    assert up["steady_state_change_deg"] == pytest.approx(up["steady_state_deg"] - before)
+    assert "steady_state_change_deg" not in rep["segments"]["start"]["tilt"]
 
 
 # ------------------------------------------------------ 4. ALT_HOLD at 100 ms each way

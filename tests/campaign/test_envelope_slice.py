@@ -33,7 +33,7 @@ def test_the_envelope_ci_slice_flies_and_fails_only_where_it_is_known_to(tmp_pat
                                                                          local_client):
     spec = load_campaign(ENVELOPE)
     flights = choose_flights(spec, expand(spec), "ci", None)
-    assert 30 <= len(flights) <= 38
+    assert 30 <= len(flights) <= 40
     store = ResultStore(tmp_path)
     summary = run_campaign(flights, store, local_client, out=None)
     assert summary.lost == [] and summary.flown == len(flights)

@@ -158,3 +158,33 @@ def test_climb_acceleration_of_the_specific_force():
     q = euler_to_quat(math.radians(30.0), 0.0, 0.4)  # tilted, thrust g/cos 30°: level flight
     assert climb_acceleration(q, (0.0, 0.0, -G / math.cos(math.radians(30.0)))) == \
         pytest.approx(0.0, abs=1e-12)
+
+
+# ---------------------------------------------------------------- every field carried
+
+def _full_estimate():
+    """An Estimate with no field at its default, each field's value distinct (one that a
+    field added later must be given too, or the test below names it)."""
+    from companion.estimate import EstimatorHealth
+    values = {"t": 1.0, "q_wb": euler_to_quat(0.1, -0.2, 0.3), "omega_b": (0.1, 0.2, 0.3),
+              "gyro_bias_b": (1e-3, 2e-3, 3e-3), "p_w": (1.0, 2.0, -5.0),
+              "v_w": (0.5, -0.5, 0.1), "altitude": 5.0, "climb_rate": -0.1,
+              "health": EstimatorHealth(True, 7, 0.5)}
+    return Estimate(**values), values
+
+
+def test_the_estimate_builders_before_the_setpoint_carry_every_other_field():
+    """with_height and the delay compensation build their Estimate field by field (cheaper
+    than dataclasses.replace before the setpoint): every field they do not predict must come
+    through, including one added to Estimate later."""
+    from dataclasses import fields
+    from companion.estimate import with_height
+    est, values = _full_estimate()
+    assert {f.name for f in fields(Estimate)} == set(values)  # a new field: give it above
+    moved = with_height(est, 7.0, 0.3)
+    assert moved == replace(est, altitude=7.0, climb_rate=0.3)
+    dc = DelayCompensator((0.02, 0.02, 0.04), motor_tau=0.0)
+    ahead = dc.predict(est, 0.04)
+    for name in ("gyro_bias_b", "v_w", "climb_rate", "health"):
+        assert getattr(ahead, name) == getattr(est, name), name
+    assert ahead.t == pytest.approx(1.04)

@@ -12,7 +12,10 @@ commands. Exit status 0 when every flight of the run passed, 1 when one did not 
 130 when interrupted, 2 for a bad file or flag.
 
 ``mavhil campaign report [RESULTS | SPEC.toml]`` (a campaign file: its flights only, of its
-``--out`` folder; ``--slice``, ``--sample`` as when flying) prints the pass rates per axis
+``--out`` folder; ``--slice``, ``--sample`` as when flying; a results folder: the flights of
+the campaign that last ran there, as its ``campaign.json`` names it, while that file still
+loads — the rows of flights whose scenario has changed since, kept from earlier runs, are left
+out and counted, so a resumed campaign's figures are its own) prints the pass rates per axis
 value, the failure kinds and the worst flights each with the command that flies it again alone
 (testbed/campaign/report.py); ``--png FILE`` draws the pass rate over two axes (``--x``,
 ``--y``) and the distributions of the most failed metrics; ``--json`` prints the figures as
@@ -159,8 +162,16 @@ def _report(args: argparse.Namespace) -> int:
         raise ConfigError(str(folder), "results", "no campaign results here (a folder with "
                                                   "flights/part-*.parquet)")
     rows = ResultStore(folder).read().to_pylist()
+    superseded = 0
+    if wanted is None:
+        wanted = _last_run_flights(folder)
+        if wanted is not None:
+            superseded = sum(1 for r in rows if r["scenario_hash"] not in wanted)
     if wanted is not None:
         rows = [r for r in rows if r["scenario_hash"] in wanted]
+        if superseded and not args.json:
+            print(f"{superseded} rows of earlier runs left out: their flights are no longer "
+                  f"the campaign's (a scenario or the campaign file changed since)")
         if len(rows) != len(wanted) and not args.json:
             print(f"{len(rows)} of the campaign's {len(wanted)} flights are recorded")
     if args.png:
@@ -181,6 +192,21 @@ def _report(args: argparse.Namespace) -> int:
         if args.png:
             print(f"chart written to {args.png}")
     return 0
+
+
+def _last_run_flights(folder: Path) -> set[str] | None:
+    """The scenario hashes of the flights the campaign that last ran in ``folder`` flies now
+    (its ``campaign.json``: the file, slice and sample), or None when that cannot be said (no
+    record, or its campaign file is gone or no longer loads): then every row counts."""
+    from testbed.campaign.spec import expand, load_campaign
+
+    try:
+        run = json.loads((folder / "campaign.json").read_text())
+        spec = load_campaign(run["spec"])
+        return {f.scenario_hash for f in choose_flights(spec, expand(spec), run.get("slice"),
+                                                        run.get("sample"))}
+    except (OSError, ValueError, KeyError, TypeError, ConfigError):
+        return None
 
 
 def _planned(folder: Path) -> int | None:

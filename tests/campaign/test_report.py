@@ -56,3 +56,40 @@ def test_the_text_names_each_worst_flight_s_failures_and_command():
     assert "14 flights, 10 passed (71.4 %), 2 failed, 1 crashed, 1 errors" in text
     assert "ERROR upset" in text and "Boom: the reason" in text
     assert "flight.crashed = 3 (want ≤ 2)" in text and "mavhil fly x --override seed=12" in text
+
+
+def test_a_results_folder_reports_the_flights_its_campaign_flies_now(tmp_path, capsys):
+    """After a scenario of the campaign changes (here a criterion) and the campaign resumes,
+    its folder holds the rows of the old flights too; ``mavhil campaign report FOLDER``
+    counts the flights the campaign flies now, as ``report SPEC.toml`` does, and says how many
+    rows it left out. Rows written here, none flown."""
+    from campaign_files import write_campaign
+    from testbed.campaign.spec import expand, load_campaign
+    from testbed.campaign.table import ResultStore
+    from testbed.campaign_cli import choose_flights
+    from testbed.cli import main
+
+    def rows_of(spec_path, verdict):
+        spec = load_campaign(spec_path)
+        flights = choose_flights(spec, expand(spec), None, None)
+        return [dict(_row(i, verdict), flight_id=f.flight_id, scenario_hash=f.scenario_hash)
+                for i, f in enumerate(flights)]
+
+    folder = tmp_path / "results"
+    spec = write_campaign(tmp_path)
+    old = rows_of(spec, "fail")
+    spec = write_campaign(tmp_path, criteria="[[criteria]]\nmetric = \"tilt.tilt.max_deg\"\n"
+                                             "max = 90.0\n")  # the hover's criteria changed
+    new = rows_of(spec, "pass")
+    assert {r["scenario_hash"] for r in old}.isdisjoint(r["scenario_hash"] for r in new)
+    ResultStore(folder).write(old + new)
+    (folder / "campaign.json").write_text(json.dumps(
+        {"name": "small", "spec": str(spec), "slice": None, "sample": None,
+         "flights": len(new)}))
+    assert main(["campaign", "report", str(folder)]) == 0
+    out = capsys.readouterr().out
+    assert f"{len(old)} rows of earlier runs left out" in out
+    assert f"{len(new)} flights, {len(new)} passed (100.0 %)" in out
+    (folder / "campaign.json").unlink()  # no record of the run: every row counts
+    assert main(["campaign", "report", str(folder)]) == 0
+    assert f"{len(old) + len(new)} flights, {len(new)} passed" in capsys.readouterr().out

@@ -152,11 +152,7 @@ def _report(args: argparse.Namespace) -> int:
     folder = Path(target)
     wanted = None  # a campaign file: its flights only (a folder may hold others, of old runs)
     if folder.suffix == ".toml" or folder.is_file():
-        from testbed.campaign.spec import expand, load_campaign
-
-        spec = load_campaign(folder)
-        flights = choose_flights(spec, expand(spec), args.slice, args.sample)
-        wanted = {f.scenario_hash for f in flights}
+        spec, wanted = _flights_of(folder, args.slice, args.sample)
         folder = results_folder(spec.name, args.out)
     if not (folder / "flights").is_dir():
         raise ConfigError(str(folder), "results", "no campaign results here (a folder with "
@@ -194,17 +190,22 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _flights_of(path, slice_name: str | None, sample: int | None) -> tuple:
+    """``(the campaign file at path, the scenario hashes of the flights it flies now)`` with
+    that slice or sample."""
+    from testbed.campaign.spec import expand, load_campaign
+
+    spec = load_campaign(path)
+    return spec, {f.scenario_hash for f in choose_flights(spec, expand(spec), slice_name, sample)}
+
+
 def _last_run_flights(folder: Path) -> set[str] | None:
     """The scenario hashes of the flights the campaign that last ran in ``folder`` flies now
     (its ``campaign.json``: the file, slice and sample), or None when that cannot be said (no
     record, or its campaign file is gone or no longer loads): then every row counts."""
-    from testbed.campaign.spec import expand, load_campaign
-
     try:
         run = json.loads((folder / "campaign.json").read_text())
-        spec = load_campaign(run["spec"])
-        return {f.scenario_hash for f in choose_flights(spec, expand(spec), run.get("slice"),
-                                                        run.get("sample"))}
+        return _flights_of(run["spec"], run.get("slice"), run.get("sample"))[1]
     except (OSError, ValueError, KeyError, TypeError, ConfigError):
         return None
 

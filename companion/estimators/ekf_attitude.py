@@ -234,21 +234,8 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks, compiled: dict | None = None
     """
     if compiled is not None:
         return _fuse_compiled(ekf, blocks, compiled["fuse"])
-    if len(blocks) == 1:
-        b = blocks[0]
-        H, R = b[1], b[3]
-        y = (b[0] - b[2]).tolist()
-    else:
-        H = np.concatenate([b[1] for b in blocks])  # the blocks' rows (each 2-D)
-        n = H.shape[0]
-        R = np.zeros((n, n))
-        y = []
-        i = 0
-        for b in blocks:
-            m = b[1].shape[0]
-            R[i:i + m, i:i + m] = b[3]
-            y += (b[0] - b[2]).tolist()
-            i += m
+    H, R, y = _stacked(blocks)
+    y = y.tolist()
     PHT = dot(ekf.P, H.T)
     S = dot(H, PHT) + R
     Sl = S.tolist()
@@ -284,22 +271,26 @@ def gated_fuse(ekf: ExtendedKalmanFilter, blocks, compiled: dict | None = None
     return ok, worst, rejected
 
 
-def _fuse_compiled(ekf: ExtendedKalmanFilter, blocks, fuse) -> tuple[list[bool], float, int]:
-    """:func:`gated_fuse` by the compiled kernel (kalman_kernels.fuse): the blocks' rows, noise
-    and residuals stacked, x and P updated unless every block was rejected."""
+def _stacked(blocks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The blocks' rows H stacked, their noise R block-diagonal, their residuals ``z − h``."""
     if len(blocks) == 1:
         b = blocks[0]
-        H, R, y = b[1], b[3], b[0] - b[2]
-    else:
-        H = np.concatenate([b[1] for b in blocks])
-        n = H.shape[0]
-        R = np.zeros((n, n))
-        i = 0
-        for b in blocks:
-            m = b[1].shape[0]
-            R[i:i + m, i:i + m] = b[3]
-            i += m
-        y = np.concatenate([b[0] - b[2] for b in blocks])
+        return b[1], b[3], b[0] - b[2]
+    H = np.concatenate([b[1] for b in blocks])  # the blocks' rows (each 2-D)
+    n = H.shape[0]
+    R = np.zeros((n, n))
+    i = 0
+    for b in blocks:
+        m = b[1].shape[0]
+        R[i:i + m, i:i + m] = b[3]
+        i += m
+    return H, R, np.concatenate([b[0] - b[2] for b in blocks])
+
+
+def _fuse_compiled(ekf: ExtendedKalmanFilter, blocks, fuse) -> tuple[list[bool], float, int]:
+    """:func:`gated_fuse` by the compiled kernel (kalman_kernels.fuse): the blocks
+    :func:`_stacked`, x and P updated unless every block was rejected."""
+    H, R, y = _stacked(blocks)
     k = len(blocks)
     ok = np.zeros(k, dtype=np.bool_)
     x, P = ekf.x[:, 0].copy(), ekf.P.copy()

@@ -38,6 +38,7 @@ from companion.control.pilot import attitude_to_stick
 from companion.estimate import Estimate, with_height
 from companion.estimators.altitude import AltitudeEstimator
 from companion.estimators.deferred import DeferredCorrection
+from companion.estimators.gyro_rest import GyroRestCalibration
 from companion.estimators.delay import DelayCompensator
 from companion.estimators.vertical_delay import VerticalPredictor, climb_acceleration
 from companion.modes import Mode
@@ -73,6 +74,9 @@ class FlightConfig:
     # the weight, so the vehicle stays on the ground
     delay_compensation: bool = True
     motor_gain_estimation: bool = True
+    # disarmed and still, the gyro's mean rate is its bias: the estimator takes it
+    # (estimators/gyro_rest.py)
+    gyro_rest_calibration: bool = True
     takeoff_altitude: float = field(default=1.5, metadata=TAKEOFF_RANGE)  # m
     land_rate: float = field(default=0.5, metadata=LAND_RATE_RANGE)  # m/s
     # m/s at full pilot z in the altitude modes
@@ -217,6 +221,7 @@ class FlightStack:
         self._vehicle_ahrs = bool(getattr(self.estimator, "vehicle_ahrs", False))
         self._estimation = DeferredCorrection(self.estimator)
         self.altitude = AltitudeEstimator()
+        self.gyro_rest = GyroRestCalibration()
         # 5 ms substeps: 8 per 40 ms of latency instead of 20 at 2 ms (≈ 20 µs less a frame);
         # the prediction moves by < 0.07° and < 0.05 rad/s even at ±4 rad/s and ±1 N·m
         self.lead = MotorLead(af, c.motor_lag)
@@ -282,6 +287,7 @@ class FlightStack:
         estimates, the motor gains learned, the loops' state, the motor model."""
         for part in (self.estimator, self.altitude, self.delay, self.vertical, self.gains_est):
             part.reset()
+        self.gyro_rest.reset()
         self._estimation = DeferredCorrection(self.estimator)
         self.reset_controllers()
         self._start()
@@ -300,11 +306,26 @@ class FlightStack:
             est = with_height(est, alt.altitude, alt.climb_rate)
         return est
 
+    def _calibrate_gyro(self, frame: SensorFrame, dt: float) -> None:
+        """Disarmed: the bias a still vehicle's gyro reads (gyro_rest.py) goes to an
+        estimator that takes one (``calibrate_gyro(bias, sigma)``), after its pending update."""
+        calibrate = getattr(self.estimator, "calibrate_gyro", None)
+        if calibrate is None:
+            return
+        cal = self.gyro_rest.update(frame.imu.gyro_b, frame.imu.accel_b, dt)
+        if cal is not None:
+            self._estimation.finish()
+            calibrate(*cal)
+
     def battery_lost(self) -> None:
         """No battery report for long: allocate at the nominal voltage from now on."""
         self._v_batt = None
 
     def step(self, frame: SensorFrame, mode: Mode, pilot: PilotCommand, dt: float) -> FrameOutput:
+        if mode == Mode.DISARMED and self.config.gyro_rest_calibration:
+            self._calibrate_gyro(frame, dt)
+        else:
+            self.gyro_rest.reset()  # a window of stillness is one disarmed stretch
         est = self.estimate(frame, dt)
         if frame.rotor_speeds is not None:
             self._rpm_seen = frame.rotor_speeds

@@ -238,6 +238,11 @@ class ComplementaryFilter:
     def realignments(self) -> int:
         return self._realigned
 
+    def calibrate_gyro(self, bias, sigma: float) -> None:
+        """The gyro bias (rad/s, body) measured at rest (gyro_rest.py): the bias now."""
+        bm = self.config.bias_max
+        self._b = tuple(min(bm, max(-bm, float(b))) for b in bias)
+
     def _estimate(self, t: float) -> Estimate:
         return Estimate(
             t=t, q_wb=self._q, omega_b=self._omega, gyro_bias_b=self._b,

@@ -420,6 +420,8 @@ class AttitudeEkf:
         self._last_mag = None
         self._f_lp = None
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
+        # the gyro bias a reset starts from, and its 1σ: zero, or what was measured at rest
+        self._bias0 = ((0.0, 0.0, 0.0), c.p0_bias)
         self._gps_prev = None  # (t, v_n, v_e) of the last GPS velocity
         self._a_gps = 0.0  # m/s², the horizontal acceleration between the last two
 
@@ -612,9 +614,8 @@ class AttitudeEkf:
         x = self._ekf.x[:, 0].copy()
         x[:4] = q
         self._reset_att_cov(0.01)
-        if not keep_bias:
-            x[4:] = 0.0  # a bias learned while the attitude was this far off is meaningless
-            self._ekf.P[4:, 4:] = np.eye(3) * c.p0_bias ** 2
+        if not keep_bias:  # a bias learned while the attitude was this far off is meaningless
+            self._start_bias(x)
         self._set_x(x)
         # the velocity-matching window integrated the old, wrong attitude
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
@@ -626,9 +627,8 @@ class AttitudeEkf:
         c = self.config
         x = self._ekf.x[:, 0].copy()
         x[:4] = q
-        x[4:] = 0.0  # a bias learned while the attitude was this far off is meaningless
         self._reset_att_cov(_REALIGNED_ATT)
-        self._ekf.P[4:, 4:] = np.eye(3) * c.p0_bias ** 2
+        self._start_bias(x)  # a bias learned while the attitude was this far off is meaningless
         self._set_x(x)
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)
         self._gps_until = self._t + 1.5 * c.gps_baseline
@@ -638,6 +638,24 @@ class AttitudeEkf:
     @property
     def realignments(self) -> int:
         return self._realigned
+
+    def calibrate_gyro(self, bias, sigma: float) -> None:
+        """The gyro bias (rad/s, body) measured at rest (gyro_rest.py), 1σ ``sigma``: the
+        bias state takes it, uncorrelated with the attitude, and so does every later reset."""
+        self._bias0 = (tuple(float(b) for b in bias), float(sigma))
+        x = self._ekf.x[:, 0].copy()
+        self._start_bias(x)
+        self._set_x(x)
+
+    def _start_bias(self, x: np.ndarray) -> None:
+        """x's bias and its covariance start from ``_bias0``."""
+        bias, sigma = self._bias0
+        x[4:] = bias
+        P = self._ekf.P.copy()
+        P[4:, :] = 0.0
+        P[:, 4:] = 0.0
+        P[4:, 4:] = np.eye(3) * sigma ** 2
+        self._ekf.P = P
 
     def _reset_att_cov(self, sigma: float) -> None:
         P = self._ekf.P.copy()

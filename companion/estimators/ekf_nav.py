@@ -228,6 +228,8 @@ class NavEkf:
         self._far_match = False  # the last velocity match was realign_deg off
         self._confirms_left = 0  # matches still to check a re-alignment against confirm_deg
         self._accel_off = False  # level flight, the accelerometer 20° off the estimated up
+        # the gyro bias a reset starts from, and its 1σ: zero, or what was measured at rest
+        self._bias0 = ((0.0, 0.0, 0.0), c.p0_gyro_bias)
 
     @property
     def x(self) -> np.ndarray:
@@ -503,14 +505,14 @@ class NavEkf:
         c = self.config
         x = self.x.copy()
         x[Q_] = q
-        x[BG] = 0.0  # a bias learned while the attitude was this far off is meaningless
-        x[BA] = 0.0
+        x[BG], bg_sigma = self._bias0  # one learned while the attitude was this far off is
+        x[BA] = 0.0  # meaningless
         x[W_] = 0.0  # what the drag model explained with the wrong attitude
         if gps is not None and finite(gps.v_w[:2]):
             x[3], x[4] = gps.v_w[0], gps.v_w[1]
             if math.isfinite(gps.v_w[2]):
                 x[5] = gps.v_w[2]
-        self._restart(x, ((Q_, sigma), (V_, c.p0_vel), (BG, c.p0_gyro_bias),
+        self._restart(x, ((Q_, sigma), (V_, c.p0_vel), (BG, bg_sigma),
                           (BA, c.p0_accel_bias), (W_, c.p0_wind)))
         self._realigned += 1
         self._vm = VelocityMatcher(c.gps_baseline, c.gravity)  # it integrated the old attitude
@@ -519,6 +521,14 @@ class NavEkf:
     @property
     def realignments(self) -> int:
         return self._realigned
+
+    def calibrate_gyro(self, bias, sigma: float) -> None:
+        """The gyro bias (rad/s, body) measured at rest (gyro_rest.py), 1σ ``sigma``: the
+        bias states take it, uncorrelated with the rest, and so does every later reset."""
+        self._bias0 = (tuple(float(b) for b in bias), float(sigma))
+        x = self.x.copy()
+        x[BG] = self._bias0[0]
+        self._restart(x, ((BG, sigma),))
 
     def estimate(self) -> Estimate:
         x = self.x

@@ -14,10 +14,14 @@ written to a temporary results folder), on:
   on 127.0.0.1 and ended by the bench, the path a real cluster takes (``--scheduler``):
   ``flights_per_min_external_scheduler``.
 
-The three clusters are started and warmed up (every worker imports the stack and flies a
-0.1 s flight) before the clock starts: the figures are of flying, not of starting processes.
-Each is timed ``--repeat`` times (default 3), the three in turn, and the best of each taken:
-a shared machine only ever slows a run down, and a busy spell then hits each of them.
+Each cluster is started and warmed up (every worker imports the stack and flies a 0.1 s
+flight) before the clock starts, and is the only one running while it is timed: the figures
+are of flying, not of starting processes, and no idle cluster's heartbeats and monitors take
+a share of the cores from the one flying (with all three kept up, the local cluster's
+scaling efficiency read 0.83–0.84 on this 2-core host, 0.89 with each alone, in the same
+hour). Each is timed
+``--repeat`` times (default 3), the three in turn, and the best of each taken: a shared
+machine only ever slows a run down, and a busy spell then hits each of them.
 ``--json``: the last line is ``{"flights", "workers", "flights_per_min_1_worker",
 "flights_per_min_local_cluster", "scaling_efficiency", "flights_per_min_external_scheduler"}``.
 
@@ -56,6 +60,19 @@ def _flights_per_min(client, flights: list) -> float:
     return len(flights) / wall * 60.0
 
 
+@contextlib.contextmanager
+def _cluster(name: str, n: int):
+    """A client of the cluster ``name`` ("one", "local", "external"), the only one running:
+    another cluster's idle processes (heartbeats, monitors) would take their share of the
+    cores from the one being timed."""
+    if name == "external":
+        with dask_processes(n) as cluster, cluster_client(cluster.address) as client:
+            yield client
+        return
+    with cluster_client(workers=1 if name == "one" else n) as client:
+        yield client
+
+
 def whole(spec, n: int, as_json: bool) -> None:
     """The whole envelope campaign on the default LocalCluster, into a temporary folder."""
     flights = expand(spec)
@@ -91,15 +108,10 @@ def main() -> None:
     flights = sample(expand(spec), spec, args.flights)
     n = local_workers(args.workers)
     best = {"one": 0.0, "local": 0.0, "external": 0.0}
-    with contextlib.ExitStack() as stack:
-        clients = {"one": stack.enter_context(cluster_client(workers=1)),
-                   "local": stack.enter_context(cluster_client(workers=n))}
-        cluster = stack.enter_context(dask_processes(n))
-        clients["external"] = stack.enter_context(cluster_client(cluster.address))
-        for client in clients.values():
-            client.run(warm_up)
-        for _ in range(args.repeat):  # in turn, so a busy spell of the machine hits all three
-            for name, client in clients.items():
+    for _ in range(args.repeat):  # in turn, so a busy spell of the machine hits all three
+        for name in best:
+            with _cluster(name, n) as client:
+                client.run(warm_up)
                 best[name] = max(best[name], _flights_per_min(client, flights))
     one, local, external = best["one"], best["local"], best["external"]
     efficiency = local / (n * one)

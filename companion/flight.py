@@ -324,7 +324,7 @@ class FlightStack:
     def step(self, frame: SensorFrame, mode: Mode, pilot: PilotCommand, dt: float) -> FrameOutput:
         if mode == Mode.DISARMED and self.config.gyro_rest_calibration:
             self._calibrate_gyro(frame, dt)
-        else:
+        elif self.gyro_rest.collecting:
             self.gyro_rest.reset()  # a window of stillness is one disarmed stretch
         est = self.estimate(frame, dt)
         if frame.rotor_speeds is not None:

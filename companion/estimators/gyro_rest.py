@@ -56,6 +56,11 @@ class GyroRestCalibration:
         self._m2 = [0.0, 0.0, 0.0]
         self._f0: Vec3 | None = None
 
+    @property
+    def collecting(self) -> bool:
+        """A window has begun (``reset`` would forget something)."""
+        return self._n > 0 or self._f0 is not None
+
     def update(self, gyro: Vec3, accel: Vec3, dt: float) -> tuple[Vec3, float] | None:
         if not (finite(gyro) and finite(accel) and math.isfinite(dt) and dt > 0.0):
             return None

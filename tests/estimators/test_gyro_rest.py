@@ -142,3 +142,14 @@ def test_no_calibration_when_off_or_armed(on, mode):
         out = stack.step(frame(k * DT, w, f), mode, PilotCommand(), DT)
     # the filter's own integral moves slowly (k/k_i ≈ 10 s): far from the bias after 1.5 s
     assert np.abs(np.subtract(out.estimate.gyro_bias_b, BIAS)).max() > 5e-4
+
+
+def test_arming_ends_the_window_of_stillness():
+    af = load_airframe("quad-650")
+    stack = FlightStack(af, estimator=ComplementaryFilter())
+    samples = still(80)
+    for k, (w, f) in enumerate(samples[:60]):
+        stack.step(frame(k * DT, w, f), Mode.DISARMED, PilotCommand(), DT)
+    assert stack.gyro_rest.collecting
+    stack.step(frame(60 * DT, *samples[60]), Mode.ALT_HOLD, PilotCommand(), DT)
+    assert not stack.gyro_rest.collecting  # a disarmed stretch after it starts a new window

@@ -38,8 +38,8 @@ from companion.control.pilot import attitude_to_stick
 from companion.estimate import Estimate, with_height
 from companion.estimators.altitude import AltitudeEstimator
 from companion.estimators.deferred import DeferredCorrection
-from companion.estimators.gyro_rest import GyroRestCalibration
 from companion.estimators.delay import DelayCompensator
+from companion.estimators.gyro_rest import GyroRestCalibration
 from companion.estimators.vertical_delay import VerticalPredictor, climb_acceleration
 from companion.modes import Mode
 from companion.pilot_command import CENTRED, PilotCommand

@@ -505,8 +505,10 @@ class NavEkf:
         c = self.config
         x = self.x.copy()
         x[Q_] = q
-        x[BG], bg_sigma = self._bias0  # one learned while the attitude was this far off is
-        x[BA] = 0.0  # meaningless
+        # a bias learned while the attitude was this far off is meaningless: the gyro's starts
+        # from what was measured at rest (or zero), the accelerometer's from zero
+        x[BG], bg_sigma = self._bias0
+        x[BA] = 0.0
         x[W_] = 0.0  # what the drag model explained with the wrong attitude
         if gps is not None and finite(gps.v_w[:2]):
             x[3], x[4] = gps.v_w[0], gps.v_w[1]

@@ -2,21 +2,26 @@
 
 A still vehicle turns only with the Earth (7.3e-5 rad/s, below a MEMS gyro's noise), so each
 gyro sample is its bias and noise, ``ω_k = b + n_k``, and the mean of N samples is b to
-``σ_n / √N``. PX4 calibrates its gyros so while disarmed (src/modules/gyro_calibration: the
-mean of the raw rates, restarted when an accelerometer sample moves more than 0.5 m/s² or
-reads more than 1.3 g, or the rates' variance exceeds 0.001 rad²/s²). In flight the same bias
+``σ_n / √N``. PX4 calibrates its gyros this way while disarmed
+(src/modules/gyro_calibration: the mean of the raw rates, restarted when an accelerometer
+sample moves more than 0.5 m/s² or reads more than 1.3 g, or the rates' variance exceeds
+0.001 rad²/s²). In flight the same bias
 is observable only through the tilt and heading errors it leaves, and on the ground an
 estimator's integral learns a wrong one from its own attitude's convergence: the
 complementary filter took off on quad-650 (campaigns/envelope tilt-steps, seed 1) with a bias
 0.04, 0.07, 0.14°/s off the gyro's (−0.06, 0.05, −0.04°/s), and held 1.1° of tilt error in
-hover; with the bias measured at rest, 0.01°/s off and 1.0°, and its 12° step settled.
+hover; with the bias measured at rest, 0.01°/s off and 1.0°, and its 12° step settled. Over
+24 tilt-step flights (quaternion and nonlinear laws × the three estimators × quad-650 and
+quad-1250 × 2 seeds) the tilt error in the steps went 0.70 → 0.65° on average and its largest
+1.03 → 0.84°; what is left is mostly the accelerometer's turn-on bias, which no measurement at
+rest on level ground can tell from a tilt.
 
 Here, frame by frame (the companion's 50 Hz frames, each the mean of the IMU's samples over
 it): still means every specific force within ``accel_step`` (m/s²) of the window's first and
 its norm within ``[0.7, 1.3] g`` (free fall and a throw are not rest), and the rates'
 spread (1σ, each axis) below ``rate_spread`` (rad/s). Each frame of a window with ``min_s``
-of stillness gives the bias; the window restarts after ``max_s`` (the bias wanders, ≈ 4e-5 rad/s/√s), and a
-frame that is not still gives nothing. Its 1σ is the mean's, ``σ/√N``, but at least
+of stillness gives the bias; the window restarts after ``max_s`` (the bias wanders,
+≈ 4e-5 rad/s/√s), and a frame that is not still gives nothing. Its 1σ is the mean's, ``σ/√N``, but at least
 ``sigma_floor`` (1e-4 rad/s): the mean says nothing of a turn slower than the spread made
 while "still" (a bench that sways), and the estimators' bias random walk starts from it.
 Body FRD axes, rad/s.

@@ -18,12 +18,12 @@ rest on level ground can tell from a tilt.
 
 Here, frame by frame (the companion's 50 Hz frames, each the mean of the IMU's samples over
 it): still means every specific force within ``accel_step`` (m/s²) of the window's first and
-its norm within ``[0.7, 1.3] g`` (free fall and a throw are not rest), and the rates'
-spread (1σ, each axis) below ``rate_spread`` (rad/s). Each frame of a window with ``min_s``
-of stillness gives the bias; the window restarts after ``max_s`` (the bias wanders,
-≈ 4e-5 rad/s/√s), and a frame that is not still gives nothing. Its 1σ is the mean's, ``σ/√N``, but at least
-``sigma_floor`` (1e-4 rad/s): the mean says nothing of a turn slower than the spread made
-while "still" (a bench that sways), and the estimators' bias random walk starts from it.
+its norm within ``[0.7, 1.3] g`` (free fall and a throw are not rest), and the rates' spread
+(1σ, each axis) below ``rate_spread`` (rad/s). Each frame of a window with ``min_s`` of
+stillness gives the bias; the window restarts after ``max_s`` (the bias wanders, ≈ 4e-5
+rad/s/√s), and a frame that is not still gives nothing. Its 1σ is the mean's, ``σ/√N``, but at
+least ``sigma_floor`` (1e-4 rad/s): the mean says nothing of a turn slower than the spread
+made while "still" (a bench that sways), and the estimators' bias random walk starts from it.
 Body FRD axes, rad/s.
 """
 

@@ -63,8 +63,8 @@ the law then flies on it and ``update`` runs after the setpoint has gone,
 companion/estimators/deferred.py); ``provides_position = True`` when the estimate carries
 ``p_w``/``v_w`` (the position modes and the tri-rotor need it); ``vehicle_ahrs = True`` when
 the attitude is the vehicle's own AHRS (one frame old: the delay compensation adds it);
-``calibrate_gyro(bias, sigma)``, called each frame while the vehicle stands disarmed and still
-with the gyro's mean rate (rad/s, body) and its 1σ, to take as the gyro bias
+``calibrate_gyro(bias, sigma)``, called each frame once the vehicle has stood disarmed and still
+a second, with the gyro's mean rate (rad/s, body) and its 1σ, to take as the gyro bias
 (companion/estimators/gyro_rest.py; the multirotor stack only).
 """
 

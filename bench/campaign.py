@@ -19,9 +19,8 @@ flight) before the clock starts, and is the only one running while it is timed: 
 are of flying, not of starting processes, and no idle cluster's heartbeats and monitors take
 a share of the cores from the one flying (with all three kept up, the local cluster's
 scaling efficiency read 0.83–0.84 on this 2-core host, 0.89 with each alone, in the same
-hour). Each is timed
-``--repeat`` times (default 3), the three in turn, and the best of each taken: a shared
-machine only ever slows a run down, and a busy spell then hits each of them.
+hour). Each is timed ``--repeat`` times (default 3), the three in turn, and the best of each
+taken: a shared machine only ever slows a run down, and a busy spell then hits each of them.
 ``--json``: the last line is ``{"flights", "workers", "flights_per_min_1_worker",
 "flights_per_min_local_cluster", "scaling_efficiency", "flights_per_min_external_scheduler"}``.
 

@@ -35,7 +35,7 @@ class Ahrs:
     def __init__(self, config: AhrsConfig, rng: np.random.Generator):
         self.config = config
         s = config.bias_sigma
-        z0 = rng.standard_normal(3).tolist() if s > 0.0 else [0.0, 0.0, 0.0]
+        z0 = rng.standard_normal(3).tolist()  # drawn whatever σ (sitl/sensors/suite.py)
         self.bias = [s * z0[0], s * z0[1], s * z0[2]]  # rad, rotation vector, body
         self._buffer: deque[tuple[tuple[float, ...], tuple[float, ...]]] = deque(maxlen=config.delay_frames + 1)
         self._t_last: float | None = None

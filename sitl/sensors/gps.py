@@ -43,7 +43,7 @@ class Gps:
         finite = math.isfinite(c.walk_tau)
         s_h = c.walk_h * math.sqrt(c.walk_tau / 2.0) if finite else 0.0
         s_v = c.walk_v * math.sqrt(c.walk_tau / 2.0) if finite else 0.0
-        z0 = rng.standard_normal(3).tolist() if (s_h > 0.0 or s_v > 0.0) else [0.0] * 3
+        z0 = rng.standard_normal(3).tolist()  # drawn whatever σ (sitl/sensors/suite.py)
         self.error = [s_h * z0[0], s_h * z0[1], s_v * z0[2]]  # m, NED, current wander
         self._t_last: float | None = None
         self._queue: deque[tuple[float, GpsSample]] = deque()

@@ -55,7 +55,7 @@ class _BiasedSensor:
     def __init__(self, config, rng: np.random.Generator):
         self.config = config
         s = config.bias_sigma
-        b0 = rng.standard_normal(3).tolist() if s > 0.0 else [0.0, 0.0, 0.0]
+        b0 = rng.standard_normal(3).tolist()  # drawn whatever σ, so the stream stays the same
         self._bias = [config.bias[i] + s * b0[i] for i in range(3)]
 
     @property

@@ -84,7 +84,12 @@ class EscTelemetry:
 
 
 class SensorSuite:
-    """All of a vehicle's sensors, fed by the plant (see the module docstring)."""
+    """All of a vehicle's sensors, fed by the plant (see the module docstring).
+
+    Every draw from ``rng`` is made whatever the σ it scales (a turn-on bias of zero still
+    takes its three normals): turning one error source off leaves every other one's draws as
+    they were, so a flight with, say, the accelerometer's bias off differs from the same seed's
+    flight in that bias alone."""
 
     def __init__(self, airframe: Airframe, config: SensorConfig | None = None,
                  rng: np.random.Generator | None = None, physics_dt: float = 0.001):

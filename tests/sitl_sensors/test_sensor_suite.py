@@ -106,3 +106,30 @@ def test_ideal_suite_reports_the_truth(quad):
 def test_rejects_bad_physics_dt(quad):
     with pytest.raises(ValueError, match="physics_dt"):
         SensorSuite(quad, physics_dt=0.0)
+
+
+@pytest.mark.parametrize("off", ["accel_bias", "gyro_bias", "ahrs_bias", "gps_walk"])
+def test_turning_one_error_source_off_leaves_every_other_draw_as_it_was(quad, off):
+    """An ablation compares like with like: the same seed with one source's σ at zero gives
+    the same gyro noise, GPS noise and AHRS readings, and differs in that source alone."""
+    d = SensorConfig()
+    R = dataclasses.replace
+    cfg = {"accel_bias": R(d, accel=R(d.accel, bias_sigma=0.0)),
+           "gyro_bias": R(d, gyro=R(d.gyro, bias_sigma=0.0)),
+           "ahrs_bias": R(d, ahrs=R(d.ahrs, bias_sigma=0.0)),
+           "gps_walk": R(d, gps=R(d.gps, walk_h=0.0, walk_v=0.0))}[off]
+    full = run_frames(SensorSuite(quad, d, np.random.default_rng(5)), make_truth(), 60)
+    ablated = run_frames(SensorSuite(quad, cfg, np.random.default_rng(5)), make_truth(), 60)
+    gyro_off = SensorSuite(quad, cfg, np.random.default_rng(5)).gyro.bias
+    gyro_on = SensorSuite(quad, d, np.random.default_rng(5)).gyro.bias
+    for a, b in zip(full, ablated):
+        # the gyro differs by its bias alone (and only when that is the source turned off)
+        np.testing.assert_allclose(np.subtract(a.imu.gyro_b, b.imu.gyro_b),
+                                   np.subtract(gyro_on, gyro_off), atol=1e-12)
+        assert a.imu.mag_b == b.imu.mag_b
+    if off != "accel_bias":
+        assert [x.imu.accel_b for x in full] == [x.imu.accel_b for x in ablated]
+    if off != "ahrs_bias":
+        assert [x.attitude for x in full] == [x.attitude for x in ablated]
+    if off != "gps_walk":
+        assert [x.gps for x in full] == [x.gps for x in ablated]

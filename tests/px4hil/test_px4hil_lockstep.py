@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import calendar
 import math
-import time
 
 import pytest
 from pymavlink import mavextra
@@ -49,7 +48,9 @@ def test_cli_defaults_follow_the_protocol():
     assert "quad-x-px4" in p.format_help()
 
 
-def test_cli_utc_start_is_fixed_in_lockstep_now_in_real_time_or_as_given():
+def test_cli_utc_start_is_fixed_in_lockstep_now_in_real_time_or_as_given(monkeypatch):
+    from types import SimpleNamespace
+
     from mavhil.errors import ConfigError
     from sitl import cli
     p = argparse.ArgumentParser()
@@ -58,9 +59,10 @@ def test_cli_utc_start_is_fixed_in_lockstep_now_in_real_time_or_as_given():
     def utc0(*argv):
         return cli.settings(p.parse_args(["--protocol", "px4-hil", *argv]))["utc_start_usec"]
     assert utc0("--clock", "lockstep") == UTC0_US  # the same on every run
-    before = time.time()
-    now = utc0("--clock", "realtime")
-    assert before * 1e6 - 1 <= now <= time.time() * 1e6 + 1
+    # real time: the wall clock's reading (a fixed one here, so nothing depends on the host)
+    monkeypatch.setattr(cli, "time", SimpleNamespace(time=lambda: 1_900_000_000.25))
+    assert utc0("--clock", "realtime") == 1_900_000_000_250_000
+    monkeypatch.undo()
     assert utc0("--utc-start", "2030-05-01T12:00:00+02:00") == (
         calendar.timegm((2030, 5, 1, 10, 0, 0)) * 1_000_000)
     assert utc0("--utc-start", "2030-05-01T10:00:00") == utc0("--utc-start", "1903860000")

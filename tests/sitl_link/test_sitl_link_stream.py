@@ -236,11 +236,12 @@ def test_realtime_physics_catches_up_with_the_wall_clock_but_never_passes_it():
     assert sent == []  # nothing was due on the up link
 
 
-def test_realtime_waits_poll_around_a_delivery_and_for_its_answer():
+def test_realtime_waits_poll_around_a_delivery_and_for_its_answer(monkeypatch):
     """``--spin-ms``: the plant polls spin_s either side of the up link's next delivery, and
     after one went out until the companion's answer is read (at most ANSWER_SPINS × spin_s)."""
     from types import SimpleNamespace
 
+    import sitl.server
     from sitl.server import ANSWER_SPINS, SitlServer
     ep = pure_endpoint(altitude=10.0)
     chunks: list = []
@@ -253,10 +254,11 @@ def test_realtime_waits_poll_around_a_delivery_and_for_its_answer():
     assert server._spin_window(None) == (None, None)
     lo, hi = server._spin_window(0.5)
     assert (lo, hi) == (pytest.approx(50.499), pytest.approx(50.501))
-    before = time.monotonic()
-    server._answer_until = before + ANSWER_SPINS * 1e-3  # a delivery just went out
-    lo, hi = server._spin_window(0.5)
-    assert before <= lo <= time.monotonic() and hi == server._answer_until
+    wall = SimpleNamespace(monotonic=lambda: 60.0)  # the server's wall clock, held still
+    monkeypatch.setattr(sitl.server, "time", wall)
+    server._answer_until = 60.0 + ANSWER_SPINS * 1e-3  # a delivery just went out
+    assert server._spin_window(0.5) == (60.0, server._answer_until)  # from now to its end
+    monkeypatch.undo()
     chunks.append(b"\xfd")  # something from the companion: the answer is in
     server._read(wait=0.0, now=0.0)
     assert server._answer_until is None

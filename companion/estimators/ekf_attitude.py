@@ -651,17 +651,18 @@ class AttitudeEkf:
         """x's bias and its covariance start from ``_bias0``."""
         bias, sigma = self._bias0
         x[4:] = bias
-        P = self._ekf.P.copy()
-        P[4:, :] = 0.0
-        P[:, 4:] = 0.0
-        P[4:, 4:] = np.eye(3) * sigma ** 2
-        self._ekf.P = P
+        self._restart_cov(slice(4, 7), sigma)
 
     def _reset_att_cov(self, sigma: float) -> None:
+        self._restart_cov(slice(0, 4), sigma)
+
+    def _restart_cov(self, states: slice, sigma: float) -> None:
+        """The covariance of ``states`` starts afresh: σ² each, uncorrelated with the rest."""
         P = self._ekf.P.copy()
-        P[:4, :] = 0.0
-        P[:, :4] = 0.0
-        P[:4, :4] = np.eye(4) * sigma ** 2
+        P[states, :] = 0.0
+        P[:, states] = 0.0
+        n = states.stop - states.start
+        P[states, states] = np.eye(n) * sigma ** 2
         self._ekf.P = P
 
     # ---- the Estimator interface

@@ -69,11 +69,11 @@ class GyroRestCalibration:
     def update(self, gyro: Vec3, accel: Vec3, dt: float) -> tuple[Vec3, float] | None:
         if not (finite(gyro) and finite(accel) and math.isfinite(dt) and dt > 0.0):
             return None
+        if self._s >= self.max_s:
+            self.reset()
         if not self._still(accel):
             self.reset()
             return None
-        if self._s >= self.max_s:
-            self.reset()
         self._add(gyro, dt)
         if self._n < 2:
             return None

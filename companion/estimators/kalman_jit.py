@@ -12,26 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from mavhil.jit import jit_enabled
+from mavhil.jit import load_once
 
 __all__ = ["kernels"]
-
-_COMPILED: dict | None = None
-_TRIED = False
 
 
 def kernels() -> dict | None:
     """``{"fuse", "propagate_attitude", "project_unit"}`` compiled and warmed up (loaded from
     numba's cache after the first time), or None: no numba, ``MAVHIL_JIT=0``, or a failure."""
-    global _COMPILED, _TRIED
-    if not _TRIED:
-        _TRIED = True
-        if jit_enabled():
-            try:
-                _COMPILED = _compile()
-            except Exception:  # no numba, no cache, a numba that cannot compile these
-                _COMPILED = None
-    return _COMPILED
+    return load_once("kalman", _compile)
 
 
 def _compile() -> dict:

@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from collections import deque
 
 from companion.estimate import Estimate, with_height
+from companion.estimators.delay import CommandHistory, compiled_delay
 
 __all__ = ["VerticalPredictor", "climb_acceleration"]
 
@@ -50,7 +50,8 @@ class VerticalPredictor:
         self.mass = float(mass)
         self.motor_tau = motor_tau
         self.substep = substep
-        self._cmds: deque = deque(maxlen=history)  # (t_answered, thrust N)
+        self._cmds = CommandHistory(history, 1)  # (t_answered, thrust N)
+        self._compiled = compiled_delay()  # delay_kernels.vertical, or None: the Python loop
 
     def reset(self) -> None:
         self._cmds.clear()
@@ -59,9 +60,9 @@ class VerticalPredictor:
         """A thrust command (N) sent in answer to the sample taken at t_answered (s)."""
         if not (math.isfinite(t_answered) and math.isfinite(thrust)):
             return
-        if self._cmds and t_answered < self._cmds[-1][0]:
+        if self._cmds and t_answered < self._cmds.newest_time:
             return  # out of order: the plant would have applied the newer one
-        self._cmds.append((t_answered, float(thrust)))
+        self._cmds.append(t_answered, float(thrust))
 
     def predict(self, est: Estimate, latency: float, a_up: float | None,
                 thrust_now: float | None = None) -> Estimate:
@@ -73,29 +74,44 @@ class VerticalPredictor:
             return est
         if a_up is None or not math.isfinite(a_up) or not self._cmds:
             return with_height(est, est.altitude + est.climb_rate * latency, est.climb_rate)
-        cmds = self._cmds
-        times = [c[0] for c in cmds]
-        last = len(times) - 1
         n = max(1, int(math.ceil(latency / self.substep)))
         h = latency / n
         a = 1.0 if self.motor_tau <= 0.0 else 1.0 - math.exp(-h / self.motor_tau)
-        i = bisect_right(times, est.t - latency) - 1
-        t0 = thrust_now if thrust_now is not None and math.isfinite(thrust_now) else \
-            cmds[i][1] if i >= 0 else cmds[0][1]
         w, x, y, _ = est.q_wb
         gain = (1.0 - 2.0 * (x * x + y * y)) / self.mass  # K_tilt / m
+        given = thrust_now is not None and math.isfinite(thrust_now)
+        k = self._compiled
+        if k is not None:
+            hist = self._cmds
+            alt, climb = k.vertical(hist.times, hist.values, hist.lo, hist.hi, est.t, latency,
+                                    n, h, a, given, thrust_now if given else 0.0, gain, a_up,
+                                    est.altitude, est.climb_rate)
+        else:
+            alt, climb = self._substeps(est, latency, n, h, a, thrust_now if given else None,
+                                        gain, a_up)
+        return with_height(est, alt, climb)
+
+    def _substeps(self, est: Estimate, latency: float, n: int, h: float, a: float,
+                  thrust_now: float | None, gain: float, a_up: float) -> tuple[float, float]:
+        """The substep loop in plain floats (delay_kernels.vertical compiles the same):
+        ``(altitude, climb_rate)``."""
+        times, rows = self._cmds.lists()
+        thrusts = [r[0] for r in rows]
+        last = len(times) - 1
+        i = bisect_right(times, est.t - latency) - 1
+        t0 = thrust_now if thrust_now is not None else thrusts[i] if i >= 0 else thrusts[0]
         thrust, climb, alt = t0, est.climb_rate, est.altitude
         i = bisect_right(times, est.t + 0.5 * h - latency) - 1
-        cmd = cmds[i][1] if i >= 0 else t0
+        cmd = thrusts[i] if i >= 0 else t0
         tau = est.t + 0.5 * h - latency
         for _ in range(n):
             if i < last and times[i + 1] <= tau:
                 while i < last and times[i + 1] <= tau:
                     i += 1
-                cmd = cmds[i][1]
+                cmd = thrusts[i]
             thrust += a * (cmd - thrust)
             acc = a_up + (thrust - t0) * gain
             alt += (climb + 0.5 * h * acc) * h
             climb += acc * h
             tau += h
-        return with_height(est, alt, climb)
+        return alt, climb

@@ -7,7 +7,9 @@ provide are None (an attitude-only filter has no position).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
+
+from mavhil.records import record
 
 __all__ = ["Estimate", "EstimatorHealth", "with_height"]
 
@@ -15,14 +17,14 @@ Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class EstimatorHealth:
     converged: bool = False
     rejected: int = 0  # samples refused: NaN, out of range, or gated out
     innovation_ratio: float = 0.0  # largest normalised innovation of the last update (χ² / gate)
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class Estimate:
     t: float  # plant time of the newest sample used, s
     q_wb: Quat

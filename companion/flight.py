@@ -45,6 +45,7 @@ from companion.modes import Mode
 from companion.pilot_command import CENTRED, PilotCommand
 from mavhil.airframe import G, Airframe
 from mavhil.measurements import SensorFrame
+from mavhil.records import record
 
 __all__ = ["FlightConfig", "FlightStack", "FrameOutput", "PilotCommand", "CENTRED"]
 
@@ -100,7 +101,7 @@ class FlightConfig:
     spin_up_max: float = field(default=1.5, metadata={"lo": 0.0, "hi": 10.0})  # s
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class FrameOutput:
     commands: tuple[float, ...]  # u_i in [0, 1]
     wrench: Wrench  # what the attitude law asked for

@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 
 from companion.modes import Notice
 from mavhil.contract import LATENCY_SOURCES
+from mavhil.records import record
 
 __all__ = ["LatencyConfig", "LatencyEstimate", "LoopLatency", "LinkLatency", "PARAM_PREFIX",
            "WARNING"]
@@ -68,7 +69,7 @@ class LatencyConfig:
     fixed: float = field(default=0.0, metadata={"lo": -1.0, "hi": 1.0})
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class LatencyEstimate:
     value: float | None  # s; None: unknown
     source: str  # one of mavhil.contract.LATENCY_SOURCES

@@ -41,6 +41,7 @@ import math
 from dataclasses import dataclass, field
 
 from mavhil.contract import Mode
+from mavhil.records import record
 
 __all__ = ["Mode", "ModeConfig", "Supervisor", "VehicleStatus", "Notice"]
 
@@ -75,7 +76,7 @@ class ModeConfig:
     impact_g: float = field(default=12.0, metadata={"lo": 0.0, "hi": 100.0})  # 0: off
 
 
-@dataclass(frozen=True)
+@record
 class VehicleStatus:
     """What the supervisor needs to know each frame."""
 

@@ -6,12 +6,12 @@ A module of its own so that the node, which does I/O only, imports no part of th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from mavhil.records import record
 
 __all__ = ["PilotCommand", "CENTRED"]
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class PilotCommand:
     """MANUAL_CONTROL scaled: x forward tilt, y right tilt (−1..1, the pilot's frame), z 0..1
     thrust (0.5 = hold in the altitude modes), r yaw rate (−1..1). ``live`` False: no pilot

@@ -10,7 +10,7 @@ A field is None when that sensor has no new value in this frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from mavhil.records import record
 
 __all__ = [
     "ImuSample",
@@ -26,7 +26,7 @@ Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class ImuSample:
     t: float
     gyro_b: Vec3
@@ -35,14 +35,14 @@ class ImuSample:
     temperature: float = 25.0
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class BaroSample:
     t: float
     pressure: float  # Pa, absolute
     temperature: float  # °C
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class RangeSample:
     t: float
     distance: float  # m along body +z (down); meaningless unless valid
@@ -51,7 +51,7 @@ class RangeSample:
     max_range: float
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class GpsSample:
     t: float  # time of the measurement (the report arrives later by the GPS delay)
     p_w: Vec3  # m NED relative to the start point (the MAVLink edge converts lat/lon/alt)
@@ -61,7 +61,7 @@ class GpsSample:
     v_acc: float = 1.5  # m, 1σ vertical
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class AttitudeSample:
     """The vehicle's on-board AHRS output (MAVLink ATTITUDE_QUATERNION)."""
 
@@ -70,7 +70,7 @@ class AttitudeSample:
     omega_b: Vec3
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class BatterySample:
     t: float
     voltage: float  # V
@@ -78,7 +78,7 @@ class BatterySample:
     remaining: float  # 0..1 state of charge; NaN: unknown
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class SensorFrame:
     """Everything one 20 ms radio frame can carry from the vehicle."""
 

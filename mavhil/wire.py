@@ -31,6 +31,7 @@ from mavhil.contract import (ACTUATOR_CHANNELS, IGNORE_ATTITUDE, IGNORE_PITCH_RA
 from mavhil.dialect import mavlink2
 from mavhil.measurements import (AttitudeSample, BaroSample, BatterySample, GpsSample,
                                  ImuSample, RangeSample)
+from mavhil.records import record
 
 __all__ = [
     "Home", "usec", "imu_fields", "highres_imu", "decode_highres_imu", "IMU_GYRO_MAX",
@@ -283,7 +284,7 @@ def decode_raw_rpm(msg) -> tuple[int, float]:
 # ------------------------------------------------------------------ setpoints, companion → vehicle
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class ActuatorSetpoint:
     usec: int  # the sample answered
     motors: tuple[float, ...]  # 0..1 (not yet checked: the receiver refuses what it must)

@@ -37,6 +37,7 @@ from mavhil import wire
 from mavhil.contract import IGNORE_THRUST
 from mavhil.link import Codec, Rejections, Timesync
 from mavhil.measurements import SensorFrame
+from mavhil.records import record
 from mavhil.refusals import Refusals
 from mavhil.window import window
 from sitl.command_loss import LossLanding
@@ -92,7 +93,7 @@ class EndpointStats:
         return xs[len(xs) // 2], xs[min(len(xs) - 1, int(0.99 * len(xs)))], xs[-1]
 
 
-@dataclass(frozen=True)
+@record
 class Delivery:
     """Bytes the up channel delivers at plant time ``t``; ``frame_usec`` is the time_usec of a
     HIGHRES_IMU it carries for the first time (the lockstep clock waits for its answer)."""

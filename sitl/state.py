@@ -6,7 +6,7 @@ FRD, ``q_wb`` Hamilton scalar-first rotating body vectors into the world. SI uni
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from mavhil.records import record
 
 __all__ = ["Truth", "ActuatorCommand"]
 
@@ -14,7 +14,7 @@ Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class Truth:
     """A snapshot of the true state at plant time ``t`` (s)."""
 
@@ -33,7 +33,7 @@ class Truth:
     on_ground: bool
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class ActuatorCommand:
     """What the plant holds (zero-order) until the next command arrives.
 

@@ -23,19 +23,19 @@ Units: N, N·m, rad/s; commands 0..1.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from operator import mul
 
 import numpy as np
 
 from mavhil.airframe import Airframe
+from mavhil.records import record
 
 from companion.control.base import Wrench
 
 __all__ = ["Mixer", "MixOutput", "desaturate"]
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class MixOutput:
     thrusts: tuple[float, ...]  # N per rotor, after desaturation
     omegas: tuple[float, ...]  # rad/s, Ω_d

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass, field
 
 from mavhil.geometry import IDENTITY
+from mavhil.records import record
 
 __all__ = [
     "Wrench",
@@ -65,7 +66,7 @@ def ranged(default, rng=None, **more):
     return field(default=default, metadata={**(rng or {}), **more})
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class Wrench:
     """Virtual controls in body FRD: thrust T along −z (N), moments (N·m), optional fx, fy (N)."""
 
@@ -90,7 +91,7 @@ class Wrench:
         return Wrench(-float(w[2]), float(w[3]), float(w[4]), float(w[5]), float(w[0]), float(w[1]))
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class AttitudeSetpoint:
     """Attitude target ``q_d`` (body→world), thrust T (N, along −z body) passed through to the
     wrench, and an optional body-rate feed-forward ``omega_ff_b`` (rad/s)."""
@@ -100,7 +101,7 @@ class AttitudeSetpoint:
     omega_ff_b: Vec3 = ZERO3
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class AltitudeSetpoint:
     """Height above the start point (m, up positive) and climb-rate feed-forward (m/s, up).
 

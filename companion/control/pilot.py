@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 from companion.control.base import TILT, AttitudeSetpoint, PositionSetpoint, ranged
 from companion.estimate import Estimate
+from mavhil.records import record
 
 __all__ = ["PilotGains", "PilotInput", "PilotTilt", "pilot_attitude", "stick_to_tilt",
            "attitude_to_stick"]
@@ -48,7 +49,7 @@ class PilotGains:
     v_max_z: float = ranged(1.5, lo=0.1, hi=10.0)  # m/s at full climb stick (velocity mode)
 
 
-@dataclass(frozen=True, slots=True)
+@record
 class PilotInput:
     alpha: float = 0.0  # rad, tilt amount of the remote, ≥ 0
     gamma: float = 0.0  # rad, bearing of the tilt from north toward east

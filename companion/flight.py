@@ -242,6 +242,9 @@ class FlightStack:
         self.gains_est = MotorGainEstimator(af, MotorGainConfig.for_airframe(af, rate=0.05))
         self._nominal_gains = (af.motor.gain,) * af.n_rotors
         self._omega_hover = af.hover_omega()
+        # the last step's achieved wrench and sample time, for the law's anti-windup and the
+        # delay compensators' histories: given after the setpoint (:meth:`finish`)
+        self._unrecorded: tuple[Wrench, float] | None = None
         self._start()
 
     def _start(self) -> None:
@@ -286,6 +289,7 @@ class FlightStack:
     def reset(self) -> None:
         """Start afresh, as on a new vehicle (a restarted one: companion/vehicle_time.py): its
         estimates, the motor gains learned, the loops' state, the motor model."""
+        self._unrecorded = None  # the old vehicle's last command: forgotten with the rest
         for part in (self.estimator, self.altitude, self.delay, self.vertical, self.gains_est):
             part.reset()
         self.gyro_rest.reset()
@@ -294,6 +298,7 @@ class FlightStack:
         self._start()
 
     def reset_controllers(self) -> None:
+        self._record()
         for part in (self.law, self.alt_ctl, self.pilot, self.position, self.lead):
             part.reset()
         self._hold_alt = self._hold_p = None
@@ -323,6 +328,7 @@ class FlightStack:
         self._v_batt = None
 
     def step(self, frame: SensorFrame, mode: Mode, pilot: PilotCommand, dt: float) -> FrameOutput:
+        self._record()  # the last step's, if finish() has not given it
         if mode == Mode.DISARMED and self.config.gyro_rest_calibration:
             self._calibrate_gyro(frame, dt)
         elif self.gyro_rest.collecting:
@@ -394,19 +400,30 @@ class FlightStack:
             v = vn if v_batt is None else v_batt
             speeds = self.lead.speeds(out.omegas, gains, v_batt, dt)
             commands = tuple(m.command(w / a, v, vn) for w, a in zip(speeds, gains))
-        if hasattr(self.law, "track"):
-            self.law.track(out.achieved)
-        self.delay.record(frame.t, (out.achieved.mx, out.achieved.my, out.achieved.mz))
-        self.vertical.record(frame.t, out.achieved.thrust)
+        self._unrecorded = (out.achieved, frame.t)
         self._last_commands, self._last_saturated = commands, out.saturated
         self._thrust = wrench.thrust
         return FrameOutput(commands, wrench, target, est, out.saturated)
 
     def finish(self) -> None:
         """The work of the last :meth:`step` that its commands did not wait for (the
-        estimator's corrections): the node calls it once the setpoint has gone; otherwise the
+        estimator's corrections; the achieved wrench to the law's anti-windup and to the delay
+        compensators' histories): the node calls it once the setpoint has gone; otherwise the
         next step does it first."""
         self._estimation.finish()
+        self._record()
+
+    def _record(self) -> None:
+        """The last step's achieved wrench, as answering its sample: to the law (``track``,
+        when it has one) and to the delay compensators. They read it at the next step."""
+        if self._unrecorded is None:
+            return
+        achieved, t = self._unrecorded
+        self._unrecorded = None
+        if hasattr(self.law, "track"):
+            self.law.track(achieved)
+        self.delay.record(t, (achieved.mx, achieved.my, achieved.mz))
+        self.vertical.record(t, achieved.thrust)
 
     def _wrench_now(self, gains) -> Wrench | None:
         """The thrust (N) and body moment (N·m) the rotors make at the sample time, from the

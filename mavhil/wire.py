@@ -160,20 +160,26 @@ def decode_highres_imu(msg) -> tuple[ImuSample, BaroSample | None]:
     (BARO_RANGE_PA, finite). Refused unless gyro, accelerometer and magnetometer are finite and
     within what an IMU can read (IMU_*_MAX): a frame that could not be a sensor's must not be
     flown, nor have its time taken as the vehicle's clock."""
-    gyro, accel = (msg.xgyro, msg.ygyro, msg.zgyro), (msg.xacc, msg.yacc, msg.zacc)
-    mag = (msg.xmag, msg.ymag, msg.zmag)
-    for values, limit, what in ((gyro, IMU_GYRO_MAX, "gyro"), (accel, IMU_ACCEL_MAX, "accel"),
-                                (mag, IMU_MAG_MAX_GAUSS, "magnetometer")):
-        finite(values, what)
-        if any(abs(v) > limit for v in values):
-            raise Refused(f"{what} beyond an IMU's range")
+    gyro = _imu_axes(msg.xgyro, msg.ygyro, msg.zgyro, IMU_GYRO_MAX, "gyro")
+    accel = _imu_axes(msg.xacc, msg.yacc, msg.zacc, IMU_ACCEL_MAX, "accel")
+    mx, my, mz = _imu_axes(msg.xmag, msg.ymag, msg.zmag, IMU_MAG_MAX_GAUSS, "magnetometer")
     t = msg.time_usec * 1e-6
-    imu = ImuSample(t, gyro, accel, tuple(m * GAUSS for m in mag), msg.temperature)
+    imu = ImuSample(t, gyro, accel, (mx * GAUSS, my * GAUSS, mz * GAUSS), msg.temperature)
     baro = None
     pa = msg.abs_pressure * HPA
     if msg.fields_updated & (1 << 9) and BARO_RANGE_PA[0] <= pa <= BARO_RANGE_PA[1]:
         baro = BaroSample(t, pa, msg.temperature)
     return imu, baro
+
+
+def _imu_axes(x: float, y: float, z: float, limit: float,
+              what: str) -> tuple[float, float, float]:
+    """``(x, y, z)``, refused unless each is finite and within ±``limit`` (one test per axis:
+    this runs before every frame's setpoint)."""
+    if not (abs(x) <= limit and abs(y) <= limit and abs(z) <= limit):  # NaN fails it too
+        finite((x, y, z), what)
+        raise Refused(f"{what} beyond an IMU's range")
+    return (x, y, z)
 
 
 def attitude_quaternion(mav: M.MAVLink, att: AttitudeSample):

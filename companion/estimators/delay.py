@@ -55,10 +55,13 @@ class CommandHistory:
     commands, not at each."""
 
     def __init__(self, size: int, width: int):
-        self.size = size
+        self.size, self.width = size, width
         self.times = np.zeros(2 * size)
         self.values = np.zeros((2 * size, width))
         self.lo = self.hi = 0
+        # element writes through memoryviews: quicker than numpy's item assignment
+        self._times = memoryview(self.times)
+        self._flat = memoryview(self.values.reshape(-1))
 
     def __len__(self) -> int:
         return self.hi - self.lo
@@ -68,7 +71,7 @@ class CommandHistory:
 
     @property
     def newest_time(self) -> float:
-        return float(self.times[self.hi - 1])
+        return self._times[self.hi - 1]
 
     def append(self, t: float, values) -> None:
         lo, hi = self.lo, self.hi
@@ -77,8 +80,11 @@ class CommandHistory:
             self.times[:n] = self.times[lo:hi]
             self.values[:n] = self.values[lo:hi]
             lo, hi = 0, n
-        self.times[hi] = t
-        self.values[hi] = values
+        self._times[hi] = t
+        flat, i = self._flat, hi * self.width
+        for v in values:
+            flat[i] = v
+            i += 1
         hi += 1
         self.lo, self.hi = max(lo, hi - self.size), hi
 

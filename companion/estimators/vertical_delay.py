@@ -62,7 +62,7 @@ class VerticalPredictor:
             return
         if self._cmds and t_answered < self._cmds.newest_time:
             return  # out of order: the plant would have applied the newer one
-        self._cmds.append(t_answered, float(thrust))
+        self._cmds.append(t_answered, (float(thrust),))
 
     def predict(self, est: Estimate, latency: float, a_up: float | None,
                 thrust_now: float | None = None) -> Estimate:

@@ -74,10 +74,13 @@ def quat_normalize(q: Sequence[float]) -> Quat:
 
 
 def quat_canonical(q: Sequence[float]) -> Quat:
-    """The same rotation with ``w ≥ 0`` (q and −q are one rotation)."""
-    if q[0] < 0.0:
-        return (-q[0], -q[1], -q[2], -q[3])
-    return (q[0], q[1], q[2], q[3])
+    """The same rotation with ``w ≥ 0`` (q and −q are one rotation); a half turn (``w = 0``,
+    either sign of zero) with its first non-zero axis component positive, so that q and −q
+    give one answer there too."""
+    w, x, y, z = q
+    if w < 0.0 or (w == 0.0 and (x < 0.0 or (x == 0.0 and (y < 0.0 or (y == 0.0 and z < 0.0))))):
+        return (-w, -x, -y, -z)
+    return (w, x, y, z)
 
 
 def quat_rotate(q: Sequence[float], v: Sequence[float]) -> Vec3:

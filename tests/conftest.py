@@ -1,5 +1,6 @@
-"""Shared by every test: no test writes the user's own config folder (``mavhil up`` creates its
-signing key in ``$XDG_CONFIG_HOME/mavhil/``; the children a test starts inherit this).
+"""Shared by every test: hypothesis draws the same examples on every run; no test writes the
+user's own config folder (``mavhil up`` creates its signing key in ``$XDG_CONFIG_HOME/mavhil/``;
+the children a test starts inherit this).
 
 The suite keeps Python's bytecode cache on, as a user's Python has it, even where the
 environment turns it off (PYTHONDONTWRITEBYTECODE, as this project's CI machine sets it): the
@@ -14,6 +15,12 @@ import os
 import sys
 
 import pytest
+from hypothesis import settings
+
+# every property test draws the same examples on every run (the project seeds every random
+# thing): a case found once is a bug to fix, not a red CI run now and then
+settings.register_profile("mavhil", derandomize=True, database=None)
+settings.load_profile("mavhil")
 
 os.environ.pop("PYTHONDONTWRITEBYTECODE", None)  # the children this suite starts
 sys.dont_write_bytecode = False  # and this process, from the test modules on

@@ -255,6 +255,17 @@ def test_quat_error_takes_q_to_target(qt, q):
         assert np.linalg.norm(g.quat_log(e)) == pytest.approx(math.pi)
 
 
+def test_a_half_turn_error_ignores_quaternion_sign():
+    """The case hypothesis found: q* ⊗ q_t has w = ±0 (a half turn), where w ≥ 0 alone cannot
+    choose between e and −e."""
+    qt = g.quat_exp((0.1, -0.2, 0.3))
+    q = (0.0, -2.0 / math.sqrt(5.0), -1.0 / math.sqrt(5.0), 0.0)
+    neg = tuple(-c for c in q)
+    assert g.quat_error(qt, q) == g.quat_error(qt, neg)
+    assert g.quat_canonical((-0.0, 0.0, -1.0, 0.0)) == (0.0, -0.0, 1.0, -0.0)
+    assert g.quat_canonical((0.0, 0.0, 0.0, -1.0)) == (-0.0, -0.0, -0.0, 1.0)
+
+
 @given(unit_quats())
 def test_quat_error_ignores_quaternion_sign(q):
     qt = g.quat_exp((0.1, -0.2, 0.3))

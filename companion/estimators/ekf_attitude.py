@@ -121,17 +121,36 @@ def F_att(x: np.ndarray, gyro, dt: float) -> np.ndarray:
 
 
 def _transition(x, gyro, dt: float) -> tuple[tuple, list]:
-    """``f_att`` (q' as 4 floats) and ``F_att`` (49 floats, row-major), plain floats.
+    """``f_att`` (q' as 4 floats) and ``F_att`` (49 floats, row-major), plain floats."""
+    qn, r, e = _rotation(x, gyro, dt)
+    return qn, _jacobian(x, dt, r, e)
 
-    ``∂q'/∂q = R(e)`` with ``e = exp(r)``, ``r = (ω − b) dt``; ``∂q'/∂b = G = −dt L(q) J_exp``
-    with ``J_exp = [−½ s rᵀ; s I + d r rᵀ]`` (``_exp_jacobian_coeffs``), i.e. with ``L_v`` the
-    last three columns of L(q): ``G = −dt (s L_v + (d L_v r − ½ s q) rᵀ)``."""
+
+def _rotation(x, gyro, dt: float) -> tuple[tuple, tuple, tuple]:
+    """``f_att``'s quaternion ``q' = q ⊗ e``, ``e = exp(r)``, ``r = (ω − b) dt``: (q', r, e).
+    The prior needs only this before the setpoint; :func:`_jacobian` takes r and e on."""
     w, qx, qy, qz = float(x[0]), float(x[1]), float(x[2]), float(x[3])
     r0 = (gyro[0] - x[4]) * dt
     r1 = (gyro[1] - x[5]) * dt
     r2 = (gyro[2] - x[6]) * dt
     r0, r1, r2 = float(r0), float(r1), float(r2)
     ew, ex, ey, ez = quat_exp((r0, r1, r2))
+    qn = (w * ew - qx * ex - qy * ey - qz * ez,
+          w * ex + qx * ew + qy * ez - qz * ey,
+          w * ey - qx * ez + qy * ew + qz * ex,
+          w * ez + qx * ey - qy * ex + qz * ew)
+    return qn, (r0, r1, r2), (ew, ex, ey, ez)
+
+
+def _jacobian(x, dt: float, r: tuple, e: tuple) -> list:
+    """``F_att`` (49 floats, row-major) at ``x`` for ``r`` and ``e = exp(r)`` (_rotation).
+
+    ``∂q'/∂q = R(e)``; ``∂q'/∂b = G = −dt L(q) J_exp``
+    with ``J_exp = [−½ s rᵀ; s I + d r rᵀ]`` (``_exp_jacobian_coeffs``), i.e. with ``L_v`` the
+    last three columns of L(q): ``G = −dt (s L_v + (d L_v r − ½ s q) rᵀ)``."""
+    w, qx, qy, qz = float(x[0]), float(x[1]), float(x[2]), float(x[3])
+    r0, r1, r2 = r
+    ew, ex, ey, ez = e
     s, d = _exp_jacobian_coeffs(math.sqrt(r0 * r0 + r1 * r1 + r2 * r2))
     # L_v rows: (−x, −y, −z), (w, −z, y), (z, w, −x), (−y, x, w)
     l0 = (-qx * r0 - qy * r1 - qz * r2) * d - 0.5 * s * w
@@ -140,10 +159,6 @@ def _transition(x, gyro, dt: float) -> tuple[tuple, list]:
     l3 = (-qy * r0 + qx * r1 + w * r2) * d - 0.5 * s * qz
     m = -dt
     ms = m * s
-    qn = (w * ew - qx * ex - qy * ey - qz * ez,
-          w * ex + qx * ew + qy * ez - qz * ey,
-          w * ey - qx * ez + qy * ew + qz * ex,
-          w * ez + qx * ey - qy * ex + qz * ew)
     F = [ew, -ex, -ey, -ez, -ms * qx + m * l0 * r0, -ms * qy + m * l0 * r1, -ms * qz + m * l0 * r2,
          ex, ew, ez, -ey, ms * w + m * l1 * r0, -ms * qz + m * l1 * r1, ms * qy + m * l1 * r2,
          ey, -ez, ew, ex, ms * qz + m * l2 * r0, ms * w + m * l2 * r1, -ms * qx + m * l2 * r2,
@@ -151,7 +166,7 @@ def _transition(x, gyro, dt: float) -> tuple[tuple, list]:
          0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0,
          0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0,
          0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
-    return qn, F
+    return F
 
 
 def h_dir(x: np.ndarray, u) -> np.ndarray:
@@ -403,8 +418,8 @@ class AttitudeEkf:
         ekf.P = np.diag([c.p0_att ** 2] * 4 + [c.p0_bias ** 2] * 3)
         self._ekf = ekf
         self._xl = [float(v) for v in ekf.x[:, 0]]  # the state as plain floats (hot path)
-        self._transition_key = None  # (x, gyro, dt) of the newest _transition, and its result
-        self._transition_out = None
+        self._rotation_key = None  # (x, gyro, dt) of the newest _rotation, and its result
+        self._rotation_out = None
         self._p_projected = False  # P has no variance along q (see predict)
         self._R_mag = np.array([[c.mag_heading_noise ** 2]])
         self._omega = (0.0, 0.0, 0.0)
@@ -434,8 +449,8 @@ class AttitudeEkf:
             return False
         ekf = self._ekf
         x = self._xl
-        qn, Fl = self._transition_once(x, gyro, dt)
-        F = np.array(Fl).reshape(7, 7)
+        qn, r, e = self._rotation_once(x, gyro, dt)
+        F = np.array(_jacobian(x, dt, r, e)).reshape(7, 7)
         # process noise: gyro white noise through ∂q'/∂b (same map as −ω), bias random walk:
         # Q = [σ_g² G Gᵀ, 0; 0, σ_b² dt I]
         qb = c.bias_walk ** 2 * dt
@@ -676,7 +691,7 @@ class AttitudeEkf:
                 max(abs(gyro[0]), abs(gyro[1]), abs(gyro[2])) > self.config.gyro_max:
             return self.estimate()
         x = self._xl
-        qn = self._transition_once(x, gyro, dt)[0]
+        qn = self._rotation_once(x, gyro, dt)[0]
         n = math.sqrt(qn[0] * qn[0] + qn[1] * qn[1] + qn[2] * qn[2] + qn[3] * qn[3])
         q = (qn[0] / n, qn[1] / n, qn[2] / n, qn[3] / n)  # normalised as predict stores it
         if q[0] < 0.0:
@@ -685,15 +700,15 @@ class AttitudeEkf:
                                                     gyro[2] - x[6]),
                         gyro_bias_b=(x[4], x[5], x[6]), health=self._health())
 
-    def _transition_once(self, x: list, gyro, dt: float) -> tuple[tuple, list]:
-        """``_transition(x, gyro, dt)``, once per frame: the prior and the update's predict of
+    def _rotation_once(self, x: list, gyro, dt: float) -> tuple[tuple, tuple, tuple]:
+        """``_rotation(x, gyro, dt)``, once per frame: the prior and the update's predict of
         the same state (the same list: every change of the state stores a new one), gyro and dt
-        share it."""
-        key = self._transition_key
+        share it; the predict alone takes the Jacobian on from it, after the setpoint."""
+        key = self._rotation_key
         if key is not None and key[0] is x and key[1] == gyro and key[2] == dt:
-            return self._transition_out
-        out = _transition(x, gyro, dt)
-        self._transition_key, self._transition_out = (x, gyro, dt), out
+            return self._rotation_out
+        out = _rotation(x, gyro, dt)
+        self._rotation_key, self._rotation_out = (x, gyro, dt), out
         return out
 
     def update(self, frame: SensorFrame, dt: float) -> Estimate:

@@ -28,11 +28,25 @@ from operator import mul
 import numpy as np
 
 from mavhil.airframe import Airframe
+from mavhil.jit import load_once
 from mavhil.records import record
 
 from companion.control.base import Wrench
 
-__all__ = ["Mixer", "MixOutput", "desaturate"]
+__all__ = ["Mixer", "MixOutput", "desaturate", "compiled_mixer"]
+
+
+def compiled_mixer():
+    """mixer_kernels.py compiled and warmed up, or None (no numba, ``MAVHIL_JIT=0``, a
+    failure): the mixer then runs :func:`desaturate` in plain floats."""
+    return load_once("mixer", _compile)
+
+
+def _compile():
+    from companion.allocation import mixer_kernels as k  # imports numba
+    ones = (1.0, 1.0, 1.0, 1.0)
+    k.thrusts(4.0, 0.0, 0.0, 0.0, ones, ones, ones, ones, (0.0,) * 4, (2.0,) * 4)
+    return k
 
 
 @record
@@ -107,6 +121,7 @@ class Mixer:
         self._rows = tuple(tuple(float(v) for v in row) for row in a)
         self._v_nom = airframe.battery.nominal_v
         self._box_cache: tuple | None = None
+        self._compiled = compiled_mixer()
 
     def bounds(self, v_batt: float | None = None, gains=None) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """Per-rotor thrust limits (N) at battery voltage v_batt with motor gains a_i."""
@@ -127,10 +142,16 @@ class Mixer:
         lo, hi = self.bounds(v_batt, gains)
         mx, my, mz = wrench.mx, wrench.my, wrench.mz
         ax, ay, az = self._a_x, self._a_y, self._a_z
-        n = self.n
-        rp = [mx * ax[i] + my * ay[i] for i in range(n)]
-        yaw = [mz * az[i] for i in range(n)]
-        t, k_rp, t_used, k_y = desaturate(wrench.thrust, rp, yaw, self._a_t, lo, hi)
+        k = self._compiled
+        if k is not None:
+            t, k_rp, t_used, k_y = k.thrusts(wrench.thrust, mx, my, mz, self._a_t, ax, ay, az,
+                                             lo, hi)
+            t = tuple(t.tolist())
+        else:
+            n = self.n
+            rp = [mx * ax[i] + my * ay[i] for i in range(n)]
+            yaw = [mz * az[i] for i in range(n)]
+            t, k_rp, t_used, k_y = desaturate(wrench.thrust, rp, yaw, self._a_t, lo, hi)
         sat = k_rp < 1.0 - 1e-9 or k_y < 1.0 - 1e-9 or abs(t_used - wrench.thrust) > 1e-9
         return t, sat
 

@@ -469,16 +469,19 @@ class CompanionNode:
         ground = self.ground
         frame = self._frame_in
         f = frame.imu.accel_b if frame is not None else None
+        # positional, in VehicleStatus's field order: this runs up to four times a frame, once
+        # before the setpoint
         return VehicleStatus(
-            now=now, last_sensor=self._last_sensor,
-            last_gcs=ground.last_heard if ground is not None else None,
-            estimator_converged=converged, has_position=est is not None and est.p_w is not None,
-            battery_v=self._battery_v,
-            throttle=ground.pilot.z if ground is not None and ground.pilot.live else 0.0,
-            landed=est is None or self.stack.landed(est),
-            tilt_error=0.0 if out is None else tilt_between(est.q_wb, out.target.q_d),
-            specific_force=GRAVITY if f is None or not all(map(math.isfinite, f))
-            else math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]))
+            now, self._last_sensor,
+            ground.last_heard if ground is not None else None,  # last_gcs
+            converged, est is not None and est.p_w is not None,  # has_position
+            self._battery_v,
+            ground.pilot.z if ground is not None and ground.pilot.live else 0.0,  # throttle
+            est is None or self.stack.landed(est),  # landed
+            0.0 if out is None else tilt_between(est.q_wb, out.target.q_d),  # tilt_error
+            GRAVITY if f is None or not (math.isfinite(f[0]) and math.isfinite(f[1])
+                                         and math.isfinite(f[2]))
+            else math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]))  # specific_force
 
     def _link_notes(self) -> None:
         """A link lost or back (a TCP peer, a serial device): on stderr and to the GCS."""

@@ -160,8 +160,8 @@ class MotorGainEstimator:
         return tuple(math.sqrt(p) for p in self.p)
 
     def _f(self, commands, v: float) -> tuple[float, ...]:
-        m, vn = self._motor, self._v_nom
-        return tuple(m.speed(u, v, vn) for u in commands)
+        speed, vn = self._motor.speed, self._v_nom
+        return tuple([speed(u, v, vn) for u in commands])
 
     def _advance(self, t0: float, t1: float, latency: float) -> None:
         """Φ from t0 to t1, piecewise with the command in effect (answered ≤ τ − latency)."""
@@ -246,7 +246,7 @@ class MotorGainEstimator:
             ta = t - dt if t_commands is None else t_commands
             f = self._f(commands, v)
             self._sent.append((ta, f))
-            self._window.append((ta, f, tuple(u <= 0.0 or u >= 1.0 for u in commands),
+            self._window.append((ta, f, tuple([u <= 0.0 or u >= 1.0 for u in commands]),
                                  bool(saturated)))
         if self.phi is None:  # start the model from the first report (Ω̂ = Ω_meas)
             if omega_meas is not None:

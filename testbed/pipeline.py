@@ -138,6 +138,7 @@ def _child_main(spec: ChildSpec, control, reports, driven: bool, parent_ends=())
     that it sees the end of the control pipe as soon as the parent closes it or dies."""
     for end in parent_ends:
         end.close()
+    os.set_blocking(control.fileno(), False)  # _read_exact reads first
     links = [open_link("udpin:127.0.0.1:0", source_system=1, source_component=c,
                        timesync_period_s=None, tlog=spec.tlogs.get(role),
                        wrap=Gate if driven else None)
@@ -205,14 +206,21 @@ def _send_json(fd: int, obj) -> None:
 
 
 def _read_exact(fd: int, n: int, timeout: float) -> bytes | None:
-    """n bytes from the pipe; None at end of file; TimeoutError after ``timeout`` s."""
-    deadline = time.monotonic() + timeout
+    """n bytes from the pipe (a non-blocking descriptor: read first, and wait in ``select``
+    only when nothing is there, as a lockstep step's record usually is); None at end of file;
+    TimeoutError after ``timeout`` s."""
+    deadline = None
     buf = b""
     while len(buf) < n:
-        remaining = deadline - time.monotonic()
-        if remaining <= 0.0 or not select.select([fd], [], [], remaining)[0]:
-            raise TimeoutError(f"nothing on the pipe for {timeout:g} s")
-        chunk = os.read(fd, n - len(buf))
+        try:
+            chunk = os.read(fd, n - len(buf))
+        except BlockingIOError:
+            if deadline is None:
+                deadline = time.monotonic() + timeout
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0 or not select.select([fd], [], [], remaining)[0]:
+                raise TimeoutError(f"nothing on the pipe for {timeout:g} s") from None
+            continue
         if not chunk:
             return None
         buf += chunk
@@ -241,6 +249,7 @@ class CompanionChild:
         child_control.close()
         child_reports.close()
         self._out, self._in = self._control.fileno(), self._reports.fileno()
+        os.set_blocking(self._in, False)  # _read_exact reads first
         self.issued = 0
         self.reported = 0
         try:

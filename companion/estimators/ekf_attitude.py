@@ -421,7 +421,7 @@ class AttitudeEkf:
         self._rotation_key = None  # (x, gyro, dt) of the newest _rotation, and its result
         self._rotation_out = None
         self._p_projected = False  # P has no variance along q (see predict)
-        self._R_mag = np.array([[c.mag_heading_noise ** 2]])
+        self._var_mag = c.mag_heading_noise ** 2
         self._omega = (0.0, 0.0, 0.0)
         self._t = 0.0
         self._rejected = 0
@@ -518,12 +518,48 @@ class AttitudeEkf:
         ekf.P = 0.5 * (P + P.T)
 
     def _fuse(self, blocks) -> list[bool]:
-        ok, worst, rejected = gated_fuse(self._ekf, blocks, self._kernels)
+        """Fuse this filter's blocks: ``("dir", z, u, σ², gate)`` (a unit vector z measured
+        along world direction u) and ``("yaw", ψ, σ², gate)``, in one compiled call when the
+        kernels are there (kalman_kernels.attitude_fuse), else as numpy blocks through
+        :func:`gated_fuse`."""
+        k = self._kernels
+        if k is not None and [b[0] for b in blocks] in (["dir"], ["yaw"], ["dir", "yaw"]):
+            ok, worst, rejected = self._fuse_compiled(blocks, k["attitude_fuse"])
+        else:
+            ok, worst, rejected = gated_fuse(self._ekf, [self._block(b) for b in blocks], k)
         self._ratio = worst
         self._rejected += rejected
         if any(ok):
             self._set_x(self._ekf.x[:, 0])
         return ok
+
+    def _fuse_compiled(self, blocks, attitude_fuse) -> tuple[list[bool], float, int]:
+        """:func:`gated_fuse` of a direction block, a heading block, or the two in that order,
+        built and fused by one compiled call; x and P updated unless every block was
+        rejected."""
+        d = blocks[0] if blocks[0][0] == "dir" else None
+        y = blocks[-1] if blocks[-1][0] == "yaw" else None
+        (z0, z1, z2), (u0, u1, u2), var_d, gate_d = d[1:] if d else ((0.0,) * 3, (0.0,) * 3,
+                                                                      0.0, 0.0)
+        psi, var_y, gate_y = y[1:] if y else (0.0, 0.0, 0.0)
+        ekf = self._ekf
+        ok = np.zeros(len(blocks), dtype=np.bool_)
+        worst, rejected, x, P = attitude_fuse(
+            ekf.x[:, 0], ekf.P, d is not None, z0, z1, z2, u0, u1, u2, var_d, gate_d,
+            y is not None, psi, var_y, gate_y, ok)
+        if rejected < len(blocks):
+            ekf.x, ekf.P = x.reshape(-1, 1), P
+        return ok.tolist(), worst, rejected
+
+    def _block(self, b) -> tuple:
+        """A block of :meth:`_fuse` as :func:`gated_fuse` takes it, at the current state:
+        ``(z, H, h, R, gate, angle)``."""
+        x = self._xl
+        if b[0] == "dir":
+            _, z, u, var, gate = b
+            return (np.array(z), H_dir(x, u), h_dir(x, u), _I3 * var, gate, False)
+        _, psi, var, gate = b
+        return (np.array([psi]), H_heading(x), h_yaw(x), np.array([[var]]), gate, True)
 
     def _accel_block(self, f_b, a_w=(0.0, 0.0, 0.0)):
         c = self.config
@@ -538,7 +574,7 @@ class AttitudeEkf:
         u = (a_w[0], a_w[1], a_w[2] - g)
         un = math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)
         u = (u[0] / un, u[1] / un, u[2] / un)
-        z = np.array([f_b[0] / fn, f_b[1] / fn, f_b[2] / fn])
+        z = (f_b[0] / fn, f_b[1] / fn, f_b[2] / fn)
         sigma = c.accel_noise / g
         if c.accel_model == "multirotor":
             sigma += c.accel_norm_inflation * (abs(fn - g) + self._gps_accel()) / g
@@ -546,8 +582,7 @@ class AttitudeEkf:
                 # a multirotor's accelerometer reads "level" whenever it accelerates: with GPS
                 # velocity matching available it only steadies the tilt
                 sigma *= c.accel_gps_inflation
-        x = self._xl
-        return (z, H_dir(x, u), h_dir(x, u), _I3 * (sigma * sigma), self._gate3, False), fn
+        return ("dir", z, u, sigma * sigma, self._gate3), fn
 
     def _accel_result(self, ok: bool, f_b, fn: float, dt: float) -> None:
         c = self.config
@@ -574,9 +609,8 @@ class AttitudeEkf:
             return None
         roll, pitch, yaw = quat_to_euler(self.q_wb)
         psi = mag_yaw(m_b, roll, pitch, self.config.mag_w)
-        x = self._xl
         self._mag_psi = (roll, pitch, psi)
-        return (np.array([psi]), H_heading(x), h_yaw(x), self._R_mag, self._gate1, True)
+        return ("yaw", psi, self._var_mag, self._gate1)
 
     def _mag_result(self, ok: bool, dt: float) -> None:
         if ok:
@@ -615,10 +649,7 @@ class AttitudeEkf:
         q = self.q_wb
         qc = quat_mul(quat_exp(dtheta_w), q)
         u = (0.0, 0.0, -1.0)
-        z = np.array(quat_rotate_inv(qc, u))
-        x = self._xl
-        return self._fuse([(z, H_dir(x, u), h_dir(x, u), _I3 * (sigma * sigma), self._gate3,
-                            False)])[0]
+        return self._fuse([("dir", quat_rotate_inv(qc, u), u, sigma * sigma, self._gate3)])[0]
 
     def _reinit(self, f_b, m_b, keep_bias: bool = False) -> None:
         """Attitude from TRIAD on the low-passed accelerometer and the magnetometer."""

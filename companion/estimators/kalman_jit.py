@@ -18,19 +18,22 @@ __all__ = ["kernels"]
 
 
 def kernels() -> dict | None:
-    """``{"fuse", "propagate_attitude", "project_unit"}`` compiled and warmed up (loaded from
+    """``{"fuse", "attitude_fuse", "propagate_attitude", "project_unit"}`` compiled and warmed up (loaded from
     numba's cache after the first time), or None: no numba, ``MAVHIL_JIT=0``, or a failure."""
     return load_once("kalman", _compile)
 
 
 def _compile() -> dict:
     from companion.estimators import kalman_kernels as k  # imports numba
-    out = {"fuse": k.fuse, "propagate_attitude": k.propagate_attitude,
-           "project_unit": k.project_unit}
+    out = {"fuse": k.fuse, "attitude_fuse": k.attitude_fuse,
+           "propagate_attitude": k.propagate_attitude, "project_unit": k.project_unit}
     P = np.eye(7)
     out["fuse"](np.zeros(7), P.copy(), np.eye(3, 7), np.eye(3), np.zeros(3),
                 np.array([3], dtype=np.int64), np.array([1.0]), np.array([False]),
                 np.zeros(1, dtype=np.bool_))
+    out["attitude_fuse"](np.array([1.0, 0, 0, 0, 0, 0, 0]), P.copy(), True, 0.0, 0.0, -1.0,
+                         0.0, 0.0, -1.0, 1e-4, 11.3, True, 0.0, 1e-2, 3.8,
+                         np.zeros(2, dtype=np.bool_))
     out["propagate_attitude"](P, np.eye(7), 1e-6, 1e-8)
     out["project_unit"](P, 1.0, 0.0, 0.0, 0.0, 1.0)
     return out

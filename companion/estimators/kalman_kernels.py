@@ -14,6 +14,12 @@ They differ only by rounding: numpy's products go through BLAS, which sums in it
   ``d² = y_bᵀ S_b⁻¹ y_b`` against its threshold (its first residual wrapped to [−π, π) if it
   is an angle); the accepted rows k fused at once: ``K = PHᵀ_k S_k⁻¹``, ``x ← x + K y_k``,
   ``P ← (I − K H_k) P (I − K H_k)ᵀ + K R_k Kᵀ`` (Joseph form).
+- :func:`attitude_fuse`, the attitude EKF's own blocks built and fused in one call: the
+  gravity direction (``h_dir``/``H_dir`` of ekf_attitude.py: ``R(q)ᵀ u``, its 3 × 7 Jacobian,
+  ``R = σ² I``) and the heading (``h_yaw``/``H_heading``, an angle), written with the same
+  expressions in the same order, then :func:`fuse`. Building those small numpy blocks and
+  stacking them cost three times the fusion itself; the numbers are the same to the bit
+  (tests/estimators/test_kalman_jit.py).
 - :func:`propagate_attitude`, the attitude EKF's covariance prediction
   ``P ← F P Fᵀ + Q``, ``Q = [σ_g² G Gᵀ, 0; 0, σ_b² dt I]`` with ``G = F[:4, 4:]``.
 - :func:`project_unit`, the attitude EKF's projection through the quaternion's
@@ -31,7 +37,7 @@ import numpy as np
 
 from numba import njit
 
-__all__ = ["fuse", "propagate_attitude", "project_unit"]
+__all__ = ["fuse", "attitude_fuse", "propagate_attitude", "project_unit"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -147,6 +153,66 @@ def fuse(x: np.ndarray, P: np.ndarray, H: np.ndarray, R: np.ndarray, y: np.ndarr
         i += sizes[b]
     _kalman_update(x, P, H, R, y, PHT, S, rows)
     return worst, rejected
+
+
+@njit(cache=True)
+def attitude_fuse(x0, P0, has_dir, z0, z1, z2, u0, u1, u2, var_dir, gate_dir, has_yaw, psi,
+                  var_yaw, gate_yaw, ok):
+    """The gated update of the attitude EKF's state ``x0`` (7) and covariance ``P0`` by a
+    direction block (``has_dir``: z = the measured unit vector, u = its world direction,
+    ``var_dir`` its variance per axis) and a heading block (``has_yaw``: ``psi`` rad, an
+    angle), in that order; ``ok`` (a block each present) gets the verdicts. Returns
+    ``(worst d²/gate, blocks rejected, x, P)``, x and P new arrays."""
+    m = (3 if has_dir else 0) + (1 if has_yaw else 0)
+    nb = (1 if has_dir else 0) + (1 if has_yaw else 0)
+    H = np.zeros((m, 7))
+    R = np.zeros((m, m))
+    y = np.empty(m)
+    sizes = np.empty(nb, dtype=np.int64)
+    gates = np.empty(nb)
+    angles = np.zeros(nb, dtype=np.bool_)
+    w, qx, qy, qz = x0[0], x0[1], x0[2], x0[3]
+    i = 0
+    b = 0
+    if has_dir:  # h_dir, H_dir (ekf_attitude.py), term for term
+        r0, r1, r2 = u0, u1, u2
+        y[0] = z0 - ((1 - 2 * (qy * qy + qz * qz)) * r0 + 2 * (qx * qy + w * qz) * r1
+                     + 2 * (qx * qz - w * qy) * r2)
+        y[1] = z1 - (2 * (qx * qy - w * qz) * r0 + (1 - 2 * (qx * qx + qz * qz)) * r1
+                     + 2 * (qy * qz + w * qx) * r2)
+        y[2] = z2 - (2 * (qx * qz + w * qy) * r0 + 2 * (qy * qz - w * qx) * r1
+                     + (1 - 2 * (qx * qx + qy * qy)) * r2)
+        H[0, 0] = 2 * qz * r1 - 2 * qy * r2
+        H[0, 1] = 2 * qy * r1 + 2 * qz * r2
+        H[0, 2] = -4 * qy * r0 + 2 * qx * r1 - 2 * w * r2
+        H[0, 3] = -4 * qz * r0 + 2 * w * r1 + 2 * qx * r2
+        H[1, 0] = -2 * qz * r0 + 2 * qx * r2
+        H[1, 1] = 2 * qy * r0 - 4 * qx * r1 + 2 * w * r2
+        H[1, 2] = 2 * qx * r0 + 2 * qz * r2
+        H[1, 3] = -2 * w * r0 - 4 * qz * r1 + 2 * qy * r2
+        H[2, 0] = 2 * qy * r0 - 2 * qx * r1
+        H[2, 1] = 2 * qz * r0 - 2 * w * r1 - 4 * qx * r2
+        H[2, 2] = 2 * w * r0 + 2 * qz * r1 - 4 * qy * r2
+        H[2, 3] = 2 * qx * r0 + 2 * qy * r1
+        for k in range(3):
+            R[k, k] = var_dir
+        sizes[0] = 3
+        gates[0] = gate_dir
+        i, b = 3, 1
+    if has_yaw:  # h_yaw, H_heading
+        y[i] = psi - math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        H[i, 0] = -2.0 * qz
+        H[i, 1] = -2.0 * qy
+        H[i, 2] = 2.0 * qx
+        H[i, 3] = 2.0 * w
+        R[i, i] = var_yaw
+        sizes[b] = 1
+        gates[b] = gate_yaw
+        angles[b] = True
+    x = x0.copy()
+    P = P0.copy()
+    worst, rejected = fuse(x, P, H, R, y, sizes, gates, angles, ok)
+    return worst, rejected, x, P
 
 
 @njit(cache=True)

@@ -202,7 +202,7 @@ def test_a_gps_acceleration_stops_counting_a_second_after_its_fix():
     hover = ImuSample(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, -9.81), (0.2, 0.0, 0.4))
 
     def sigma() -> float:  # the accelerometer block's 1σ (unit-vector units)
-        return math.sqrt(ekf._accel_block(hover.accel_b)[0][3][0, 0])
+        return math.sqrt(ekf._accel_block(hover.accel_b)[0][3])  # ("dir", z, u, σ², gate)
 
     calm = sigma()
     t = 0.0

@@ -79,3 +79,40 @@ def test_the_attitude_filter_flies_the_same_either_way():
         assert np.allclose(a.gyro_bias_b, b.gyro_bias_b, rtol=0, atol=1e-9)
         assert np.allclose(compiled._ekf.P, plain._ekf.P, rtol=0, atol=1e-9)
     assert compiled.realignments == plain.realignments
+
+
+@pytest.mark.parametrize("kinds", [("dir",), ("yaw",), ("dir", "yaw")])
+@pytest.mark.parametrize("far", [(), (0,), (0, 1)])
+def test_the_attitude_blocks_built_compiled_are_numpys_blocks(kinds, far):
+    """kalman_kernels.attitude_fuse builds the direction and heading blocks itself: the same
+    verdicts, ratio, x and P, to the bit, as the numpy blocks (_block) through fuse."""
+    far = tuple(i for i in far if i < len(kinds))
+    rng = np.random.default_rng(7 * len(kinds) + len(far))
+    rejected = 0
+    for _ in range(20):
+        ekf = AttitudeEkf(AttitudeEkfConfig())
+        q = rng.standard_normal(4)
+        q /= np.linalg.norm(q)
+        ekf._store(q.tolist(), *(rng.standard_normal(3) * 0.01).tolist())
+        ekf._ekf.P = spd(rng, 7) * 1e-2
+        blocks = []
+        x = ekf._xl
+        for i, kind in enumerate(kinds):
+            off = 1.0 if i in far else 0.01  # far past the gate, or well inside it
+            if kind == "dir":
+                u = rng.standard_normal(3)
+                u = tuple((u / np.linalg.norm(u)).tolist())
+                z = ekf_attitude.h_dir(x, u) + rng.standard_normal(3) * off
+                blocks.append(("dir", tuple((z / np.linalg.norm(z)).tolist()), u, 1e-3,
+                               ekf._gate3))
+            else:  # a turn off the predicted heading, past ±π at times (wrapped)
+                psi = float(ekf_attitude.h_yaw(x)[0] + rng.normal(0.0, off) + 2 * np.pi)
+                blocks.append(("yaw", psi, 1e-3, ekf._gate1))
+        numpy_blocks = [ekf._block(b) for b in blocks]
+        other = copy.deepcopy(ekf)
+        got = ekf._fuse_compiled(blocks, K["attitude_fuse"])
+        want = ekf_attitude.gated_fuse(other._ekf, numpy_blocks, K)
+        assert got == want
+        assert np.array_equal(ekf._ekf.x, other._ekf.x) and np.array_equal(ekf._ekf.P, other._ekf.P)
+        rejected += got[2]
+    assert (rejected > 0) == bool(far)  # the gate's both ways were taken

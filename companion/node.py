@@ -414,8 +414,9 @@ class CompanionNode:
         self.stats.answer_us.append(self._unfinished_us)
         # the setpoint did not wait for it: it flew this frame's mode (the hand-over counts
         # from the next frame, and the telemetry below tells it)
-        sup.takeoff_progress(out.estimate.altitude, self.stack.config.takeoff_altitude,
-                             self.status(t))
+        if sup.mode == Mode.TAKEOFF:  # the only mode it acts in: no status built otherwise
+            sup.takeoff_progress(out.estimate.altitude, self.stack.config.takeoff_altitude,
+                                 self.status(t))
         self.stats.frames += 1
         if self.ground is not None:
             compute = self.stats.compute_us

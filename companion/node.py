@@ -66,6 +66,9 @@ __all__ = ["CompanionNode", "NodeStats"]
 log = logging.getLogger(__name__)
 VEHICLE = (VEHICLE_SYSID, AUTOPILOT_COMPID)  # who speaks on the vehicle link
 OVERSPEED = 1.5  # × the motor's top speed: an ESC report above it is not a rotor's
+#: a motor commanded above idle is still spinning up, and may read stopped, for the loop
+#: latency plus SPIN_UP_TAUS of its lag plus SPIN_UP_MARGIN_S (an ESC report's own age)
+SPIN_UP_TAUS, SPIN_UP_MARGIN_S = 3.0, 0.1
 BATTERY_STALE_S = 3.0  # s without a battery report (sent at 2 Hz): the reading is lost
 INT32_MAX = 2**31 - 1  # NAMED_VALUE_INT's value
 
@@ -113,6 +116,7 @@ class CompanionNode:
         self.ground = GcsSide(gcs, self) if gcs is not None else None
         self._report_param_file(problems)
         self.last_output = None  # the stack's FrameOutput of the newest frame
+        self._commanded_since: dict[int, float] = {}  # motor → plant time, above idle since
         self._latest: dict[str, object] = {}  # what arrived since the last frame
         self._newest: dict[str, object] = {}  # the newest of each kind, in whichever frame
         self._frame_in: SensorFrame | None = None
@@ -297,8 +301,7 @@ class CompanionNode:
         elif kind == "RAW_RPM":
             rpm = self._latest.setdefault("rpm", [0.0] * self.stack.airframe.n_rotors)
             index, omega = wire.decode_raw_rpm(msg)
-            self._check_rotor_speed(index, omega)
-            if 0 <= index < len(rpm):
+            if self._check_rotor_speed(index, omega) and 0 <= index < len(rpm):
                 rpm[index] = omega
                 self._latest["rpm_new"] = True
         elif kind == "NAMED_VALUE_FLOAT" and msg.name.rstrip("\0") == LOOP_MS:
@@ -318,19 +321,37 @@ class CompanionNode:
         if not lo <= volts <= hi:
             raise wire.Refused(f"{volts:.1f} V not a {spec.cells}S pack")
 
-    def _check_rotor_speed(self, index: int, omega: float) -> None:
-        """Refused: a speed over OVERSPEED × the motor's top speed, or a motor that reads
-        stopped (under half its idle speed) while it is commanded above idle: ESC telemetry
-        that drops to 0 would otherwise teach the motor-gain estimator a dead motor, and the
-        mixer would drive it to full throttle."""
+    def _check_rotor_speed(self, index: int, omega: float) -> bool:
+        """True to use the report. Refused: a speed over OVERSPEED × the motor's top speed, or
+        a motor that reads stopped (under half its idle speed) while it is commanded above
+        idle: ESC telemetry that drops to 0 would otherwise teach the motor-gain estimator a
+        dead motor, and the mixer would drive it to full throttle. False: it reads stopped
+        within its spin-up after the commands went above idle (the loop latency and
+        SPIN_UP_TAUS of its lag: a 650's rotors take half a second), as a real rotor does: not
+        used, and no fault to report."""
         motor = self.stack.airframe.motor
         if omega > OVERSPEED * motor.omega_max:
             raise wire.Refused(f"{omega:.0f} rad/s is over {OVERSPEED * motor.omega_max:.0f}")
         out = self.last_output
         commanded = (out is not None and 0 <= index < len(out.commands)
                      and out.commands[index] > 0.05)
-        if commanded and omega < 0.5 * max(motor.omega_min, 0.05 * motor.omega_max):
-            raise wire.Refused(f"motor {index + 1} reads stopped while commanded")
+        if not (commanded and omega < 0.5 * max(motor.omega_min, 0.05 * motor.omega_max)):
+            return True
+        since = self._commanded_since.get(index)
+        spin_up = self.stack.latency + SPIN_UP_TAUS * motor.tau + SPIN_UP_MARGIN_S
+        if since is not None and self._plant_t - since <= spin_up:
+            return False
+        raise wire.Refused(f"motor {index + 1} reads stopped while commanded")
+
+    def _note_commanded(self, t: float, commands) -> None:
+        """Since when (plant time) each motor has been commanded above idle, for the spin-up
+        of :meth:`_check_rotor_speed`."""
+        since = self._commanded_since
+        for i, u in enumerate(commands):
+            if u > 0.05:
+                since.setdefault(i, t)
+            else:
+                since.pop(i, None)
 
     def _battery_watch(self) -> None:
         """No battery report for BATTERY_STALE_S: fly without voltage compensation (the
@@ -377,6 +398,7 @@ class CompanionNode:
         self.stack.reset()
         self._latest.clear()
         self._newest.clear()  # the old vehicle's reports say nothing of this one
+        self._commanded_since.clear()
         self._frame_in = None
         self._last_usec = -1
         self._last_frame_t = None
@@ -412,6 +434,7 @@ class CompanionNode:
             self._send_setpoint(msg.time_usec, out, mode)
         self._unfinished_us = (time.perf_counter() - started) * 1e6
         self.stats.answer_us.append(self._unfinished_us)
+        self._note_commanded(t, out.commands)
         # the setpoint did not wait for it: it flew this frame's mode (the hand-over counts
         # from the next frame, and the telemetry below tells it)
         if sup.mode == Mode.TAKEOFF:  # the only mode it acts in: no status built otherwise

@@ -211,3 +211,33 @@ def test_a_plant_back_after_a_short_radio_outage_is_the_same_vehicle():
         rig.vehicle_alive = True
         rig.frames(100)
         assert rig.node.supervisor.armed
+
+
+def test_rotors_spinning_up_are_no_fault_but_a_dead_esc_reading_still_is(monkeypatch):
+    """quad-650's rotors lag 0.178 s: an ESC report just after arming reads them under idle,
+    as real rotors spinning up do, not a fault (``mavhil up`` said "motor N reads stopped
+    while commanded" four times at each arming). Once they have had time to spin up, a motor
+    that reads 0 while commanded is still refused."""
+    import node_rig
+    from companion.modes import Mode
+    monkeypatch.setattr(node_rig, "AIRFRAME", "quad-650")
+    with NodeRig() as rig:
+        rig.converge()
+        rig.node.supervisor.armed_mode = Mode.ALT_HOLD
+        rig.pilot = (0, 0, 500, 0)
+        ack = rig.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 1, 0, 0, 0, 0, 0, 0)
+        assert ack is not None and ack.result == ML.MAV_RESULT_ACCEPTED
+        rig.frames(2)
+        assert min(rig.node.last_output.commands) > 0.05  # commanded above idle
+
+        def stopped_reports() -> str:
+            mark = len(rig.gcs_msgs)
+            for index in range(4):
+                rig.inject(rig.plant_link.mav.raw_rpm_encode(index, 0.0))
+            rig.frames(60)
+            return "".join(rig.texts(mark))  # a long STATUSTEXT comes in 50-byte chunks
+
+        assert "reads stopped" not in stopped_reports()  # 40 ms after arming: spinning up
+        assert not rig.node.refused.counts
+        rig.frames(50)
+        assert "motor 1 reads stopped while commanded" in stopped_reports()

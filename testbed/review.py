@@ -48,6 +48,7 @@ from gcs.inbound import safe_text
 from mavhil.contract import MODE_NAMES
 from mavhil.geometry import quat_to_euler
 from mavhil.link.stats import SenderStats
+from mavhil.wire import StatustextAssembler
 
 __all__ = ["Review", "review", "summary_text", "to_jsonable"]
 
@@ -120,6 +121,7 @@ class _Reader:
         self.range_low = True  # the last reading in range was under 1 m (or none yet)
         self.latency: list[float] = []
         self.kinds: set[str] = set()
+        self.texts = StatustextAssembler()  # a long text comes in 50-character chunks
 
     def add(self, t: float, msg: Any) -> None:
         kind = msg.get_type()
@@ -181,7 +183,10 @@ class _Reader:
             self.r.mode_time_s[mode] = self.r.mode_time_s.get(mode, 0.0) + (t - self.state_t)
 
     def _STATUSTEXT(self, t: float, msg) -> None:
-        text = safe_text(msg.text)
+        whole = self.texts.feed(msg)
+        if whole is None:  # more chunks to come: the text is told at its last
+            return
+        text = safe_text(whole)
         entry = {"t": t, "severity": int(msg.severity), "text": text}
         self.r.texts.append(entry)
         if FAILSAFE.search(text):

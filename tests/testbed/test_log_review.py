@@ -182,3 +182,20 @@ def test_the_companions_standard_modes_messages_are_read_not_lost(tmp_path):
     r = review(read_tlog(path))
     assert list(r.senders) == ["1/1"]
     assert r.senders["1/1"]["packets"] == 40 and r.senders["1/1"]["lost"] == 0
+
+
+def test_a_long_text_is_reviewed_whole_not_its_first_chunk(tmp_path):
+    """The companion sends a text over 50 characters as chunks (MAVLink 2 id, chunk_seq):
+    ``mavhil log`` listed "RAW_RPM refused: motor 1 reads stopped while comma" and dropped
+    "nded". The chunks are put back together as the console does."""
+    path = tmp_path / "console.tlog"
+    w = TlogWriter(path)
+    beat(w, 0.0, True, ALT_HOLD)
+    w.put(0.5, "statustext", 4, b"RAW_RPM refused: motor 1 reads stopped while comma", 7, 0)
+    w.put(0.5, "statustext", 4, b"nded", 7, 1)
+    w.put(1.0, "statustext", 6, b"Mode ALT_HOLD", 0, 0)
+    w.close()
+    r = review(read_tlog(path))
+    assert [e["text"] for e in r.texts] == ["RAW_RPM refused: motor 1 reads stopped while "
+                                            "commanded", "Mode ALT_HOLD"]
+    assert r.refusals[0]["text"].endswith("while commanded")

@@ -19,7 +19,8 @@ inside the flight stack) is taken out of the caller's. The stages:
 - decode: ``Codec.decode``/``peek`` (parse, CRC) and wire.py's decoders;
 - link: ``Link`` and the memory transport (timesync, bookkeeping);
 - node: ``CompanionNode`` (frames, supervisor, failsafes, vehicle checks);
-- estimator: the estimator's ``prior``/``update``, the altitude estimator;
+- estimator: the estimator's ``prior``/``update``, the altitude estimator's
+  ``update``/``height``;
 - delay compensation: ``DelayCompensator``;
 - law: the attitude law, the pilot, altitude and position laws;
 - allocation: mixer, motor lead, motor-gain estimator;
@@ -85,6 +86,7 @@ TARGETS = [
     ("node", "companion.node:CompanionNode.service"),
     ("node", "companion.node:CompanionNode.finish_frame"),
     ("estimator", "companion.estimators.altitude:AltitudeEstimator.update"),
+    ("estimator", "companion.estimators.altitude:AltitudeEstimator.height"),
     ("delay compensation", "companion.estimators.delay:DelayCompensator.predict"),
     ("delay compensation", "companion.estimators.delay:DelayCompensator.record"),
     ("law", "companion.control.pilot:PilotTilt.update"),

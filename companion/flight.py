@@ -4,7 +4,7 @@ One call of :meth:`FlightStack.step` per radio frame (the off-board testbed's lo
 the 50 Hz link rate):
 
     estimate  = estimator.prior(frame)                  attitude (and position), predicted
-    estimate += altitude.update(frame, q)               altitude and climb rate
+    estimate += altitude.height(frame, q)               altitude and climb rate
     estimate  = delay.predict(estimate, latency)        forward by the measured loop latency
               + vertical.predict(estimate, latency)     height and climb rate, likewise
     setpoint  = mode law (pilot tilt, altitude hold, position, take-off, land)
@@ -308,8 +308,7 @@ class FlightStack:
     def estimate(self, frame: SensorFrame, dt: float) -> Estimate:
         est = self._estimation.estimate(frame, dt)
         if est.altitude is None:
-            alt = self.altitude.update(frame, dt, est.q_wb)
-            est = with_height(est, alt.altitude, alt.climb_rate)
+            est = with_height(est, *self.altitude.height(frame, dt, est.q_wb))
         return est
 
     def _calibrate_gyro(self, frame: SensorFrame, dt: float) -> None:

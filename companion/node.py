@@ -434,6 +434,7 @@ class CompanionNode:
             self._send_setpoint(msg.time_usec, out, mode)
         self._unfinished_us = (time.perf_counter() - started) * 1e6
         self.stats.answer_us.append(self._unfinished_us)
+        self._keep_newest(frame)
         self._note_commanded(t, out.commands)
         # the setpoint did not wait for it: it flew this frame's mode (the hand-over counts
         # from the next frame, and the telemetry below tells it)
@@ -453,12 +454,16 @@ class CompanionNode:
         frame = SensorFrame(imu.t, imu, latest.pop("attitude", None), baro,
                             latest.pop("range", None), latest.pop("gps", None),
                             latest.pop("battery", None), rpm)
-        for kind, sample in (("baro", baro), ("range", frame.range), ("gps", frame.gps),
+        self._frame_in = frame
+        return frame
+
+    def _keep_newest(self, frame: SensorFrame) -> None:
+        """The newest sample of each kind, in whichever frame it came (the GCS side's): after
+        the setpoint, as nothing before it reads them."""
+        for kind, sample in (("baro", frame.baro), ("range", frame.range), ("gps", frame.gps),
                              ("battery", frame.battery)):
             if sample is not None:
                 self._newest[kind] = sample
-        self._frame_in = frame
-        return frame
 
     def _pilot_command(self, now: float):
         if self.ground is None:

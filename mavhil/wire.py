@@ -300,9 +300,9 @@ class ActuatorSetpoint:
 
 def actuator_controls(mav: M.MAVLink, usec: int, commands, armed: bool):
     """HIL_ACTUATOR_CONTROLS: ``commands`` (motors, then tilt servos) in the first channels."""
-    controls = list(commands) + [0.0] * (ACTUATOR_CHANNELS - len(commands))
-    return mav.hil_actuator_controls_encode(usec, controls[:ACTUATOR_CHANNELS],
-                                            ARMED_FLAG if armed else 0, 0)
+    controls = list(commands[:ACTUATOR_CHANNELS])
+    controls += [0.0] * (ACTUATOR_CHANNELS - len(controls))
+    return mav.hil_actuator_controls_encode(usec, controls, ARMED_FLAG if armed else 0, 0)
 
 
 def decode_actuator_controls(msg, n_motors: int, tilting: bool) -> ActuatorSetpoint:

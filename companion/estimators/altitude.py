@@ -97,6 +97,12 @@ class AltitudeEstimator:
         return self._source
 
     def update(self, frame: SensorFrame, dt: float, q_wb=None) -> Estimate:
+        self.height(frame, dt, q_wb)
+        return self.estimate(frame)
+
+    def height(self, frame: SensorFrame, dt: float, q_wb=None) -> tuple[float, float]:
+        """:meth:`update` without building its Estimate: ``(altitude, climb_rate)`` (m, m/s
+        up), what the flight stack takes before each setpoint."""
         c = self.config
         if q_wb is None:
             q_wb = frame.attitude.q_wb if frame.attitude is not None else self._q
@@ -138,7 +144,7 @@ class AltitudeEstimator:
                 self._rejected += 1
         if used_range:
             self._source = "range"
-        return self.estimate(frame)
+        return self._x[0], self._x[1]
 
     def _watch_baro(self, accepted: bool, hb: float, t: float) -> None:
         if accepted:

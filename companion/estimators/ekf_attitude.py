@@ -727,9 +727,9 @@ class AttitudeEkf:
         q = (qn[0] / n, qn[1] / n, qn[2] / n, qn[3] / n)  # normalised as predict stores it
         if q[0] < 0.0:
             q = (-q[0], -q[1], -q[2], -q[3])
-        return Estimate(t=frame.t, q_wb=q, omega_b=(gyro[0] - x[4], gyro[1] - x[5],
-                                                    gyro[2] - x[6]),
-                        gyro_bias_b=(x[4], x[5], x[6]), health=self._health())
+        # positional, as Estimate's fields: before the setpoint, every frame
+        return Estimate(frame.t, q, (gyro[0] - x[4], gyro[1] - x[5], gyro[2] - x[6]),
+                        (x[4], x[5], x[6]), None, None, None, None, self._health())
 
     def _rotation_once(self, x: list, gyro, dt: float) -> tuple[tuple, tuple, tuple]:
         """``_rotation(x, gyro, dt)``, once per frame: the prior and the update's predict of
@@ -835,8 +835,7 @@ class AttitudeEkf:
             gyro_bias_b=(x[4], x[5], x[6]), health=self._health())
 
     def _health(self) -> EstimatorHealth:
-        return EstimatorHealth(converged=self._good_s > 1.0, rejected=self._rejected,
-                               innovation_ratio=self._ratio)
+        return EstimatorHealth(self._good_s > 1.0, self._rejected, self._ratio)
 
 
 def for_airframe(airframe, mag_w=None) -> AttitudeEkf:

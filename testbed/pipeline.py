@@ -89,6 +89,9 @@ class Gate:
     def __getattr__(self, name):
         return getattr(self.inner, name)
 
+    def take_notes(self) -> list[str]:  # a few times a frame: not through __getattr__
+        return self.inner.take_notes()
+
     def write(self, buf) -> bool:
         ok = self.inner.write(buf)
         self.written += bool(ok)

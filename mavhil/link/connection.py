@@ -142,7 +142,8 @@ class Link:
     def take_notes(self) -> list[str]:
         """What happened to the connection since the last call ("TCP … closed: reconnecting",
         "… reconnected"), each prefixed with the link's address: for the program to say."""
-        return [f"{self.address}: {n}" for n in self.transport.take_notes()]
+        notes = self.transport.take_notes()
+        return [f"{self.address}: {n}" for n in notes] if notes else notes
 
     @property
     def local_address(self):

@@ -57,7 +57,9 @@ class Transport:
         self.notes: list[str] = []  # what happened to the connection, for the program to say
 
     def take_notes(self) -> list[str]:
-        out = self.__dict__.get("notes") or []  # a subclass need not call __init__
+        out = self.__dict__.get("notes")  # a subclass need not call __init__
+        if not out:  # the common case, a few times a frame: nothing to clear
+            return []
         self.notes = []
         return out
 

@@ -498,7 +498,7 @@ class CompanionNode:
         ground = self.ground
         frame = self._frame_in
         f = frame.imu.accel_b if frame is not None else None
-        # positional, in VehicleStatus's field order: this runs up to four times a frame, once
+        # positional, in VehicleStatus's field order: this runs a few times a frame, once
         # before the setpoint
         return VehicleStatus(
             now, self._last_sensor,

@@ -42,8 +42,8 @@ def _compile():
     times, values = np.zeros(2), np.zeros((2, 3))
     k.attitude(times, values, 0, 2, 1.0, 0.04, 8, 0.005, 0.1, False, 0.0, 0.0, 0.0, 0.1, 0.0,
                0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0)
-    k.vertical(times, values[:, :1].copy(), 0, 2, 1.0, 0.04, 8, 0.005, 0.1, True, 1.0, 0.8, 0.0, 0.0,
-               0.0)
+    k.vertical(times, values[:, :1].copy(), 0, 2, 1.0, 0.04, 8, 0.005, 0.1, True, 1.0, 0.8,
+               0.0, 0.0, 0.0)
     return k
 
 

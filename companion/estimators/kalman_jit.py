@@ -18,8 +18,9 @@ __all__ = ["kernels"]
 
 
 def kernels() -> dict | None:
-    """``{"fuse", "attitude_fuse", "propagate_attitude", "project_unit"}`` compiled and warmed up (loaded from
-    numba's cache after the first time), or None: no numba, ``MAVHIL_JIT=0``, or a failure."""
+    """``{"fuse", "attitude_fuse", "propagate_attitude", "project_unit"}`` compiled and
+    warmed up (loaded from numba's cache after the first time), or None: no numba,
+    ``MAVHIL_JIT=0``, or a failure."""
     return load_once("kalman", _compile)
 
 

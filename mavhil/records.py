@@ -4,13 +4,14 @@ The values a frame passes along (an IMU sample, an estimate, a wrench, a setpoin
 dataclasses: nothing downstream can change what a stage handed on. A closed-loop frame builds
 about forty of them (bench/frame.py, issue 17), and a frozen dataclass's generated ``__init__``
 sets each field with ``object.__setattr__`` looked up anew per field (the class's own
-``__setattr__`` refuses): 2.6 µs for nine fields where a plain one takes 0.3 µs.
+``__setattr__`` refuses): 1.35 µs for nine fields where a plain dataclass takes 0.22 µs (best
+of seven repeats, this machine).
 
 ``@record`` is ``@dataclass(frozen=True, slots=True)`` with the generated ``__init__`` replaced
 by one that sets each slot through its member descriptor's ``__set__``, fetched once when the
 class is made: the same signature, defaults and default factories, the same object (equality,
 hash, repr, ``dataclasses.replace``, pickling and the refusal to assign are the dataclass's
-own), about 1.7× quicker. tests/test_records.py checks each ``@record`` class of the project
+own), 0.72 µs for the nine fields. tests/test_records.py checks each ``@record`` class of the project
 against the ``__init__`` that dataclasses generates.
 
 Only fields set by ``__init__`` positionally or by keyword are supported: a class with a
@@ -46,12 +47,10 @@ def record(cls: type) -> type:
 
 
 def _quick_init(cls: type):
-    fields = dataclasses.fields(cls)
-    special = [name for name, f in cls.__dataclass_fields__.items()
-               if f._field_type is not dataclasses._FIELD]  # ClassVar, InitVar
-    if hasattr(cls, "__post_init__") or any(not f.init or f.kw_only for f in fields) or \
-            any(cls.__dataclass_fields__[n]._field_type is dataclasses._FIELD_INITVAR
-                for n in special):
+    fields = dataclasses.fields(cls)  # not the ClassVar and InitVar pseudo-fields
+    init_vars = any(f._field_type is dataclasses._FIELD_INITVAR  # dataclasses' own mark
+                    for f in cls.__dataclass_fields__.values())
+    if hasattr(cls, "__post_init__") or init_vars or any(not f.init or f.kw_only for f in fields):
         raise TypeError(f"@record {cls.__qualname__}: only plain fields (no __post_init__, "
                         "InitVar, init=False or kw_only)")
     env: dict[str, object] = {"__no_arg": _NO_ARG}

@@ -114,6 +114,12 @@ def test_classes_it_cannot_serve_are_refused():
         class Hidden:
             x: float = dataclasses.field(default=0.0, init=False)
 
+    with pytest.raises(TypeError, match="only plain fields"):
+        @record
+        class Passed:
+            x: float
+            scale: dataclasses.InitVar[float] = 1.0
+
 
 def test_records_pickle():
     from companion.estimate import Estimate

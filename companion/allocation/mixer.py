@@ -11,6 +11,8 @@ Desaturation, in priority order, every rotor within ``[t_min,i, t_max,i]`` (neve
 2. thrust: the collective is moved (along a_T) to the nearest value that fits roll/pitch;
 3. yaw: ``Mz a_z`` is scaled by the largest k_y ≤ 1 that keeps every rotor in the box.
 The wrench actually produced, ``A t``, is returned as ``achieved`` (for the laws' anti-windup).
+With numba the desaturation runs compiled (mixer_kernels.py: the same numbers, bit for bit);
+:func:`desaturate` is the path without it.
 
 Thrust → speed → command (quaternion-offboard-controller.txt eq. 15–16):
 ``Ω_d,i = √(T_d,i / k_T)``, ``u_i = f_mot⁻¹(Ω_d,i / a_i, V_batt)`` =

@@ -13,6 +13,10 @@ Model (plain floats), over ``[t_e, t_e + L]`` in ``substep`` steps:
 - attitude ``q ← q ⊗ exp(ω h)``; position ``p ← p + v h`` when the estimate has them.
 The moment already acting at ``t_e`` is taken as the command in effect then (``M_cmd(t_e)``),
 or the moment the caller measured/estimated (``moment_now``).
+
+The substep loop runs compiled when numba is there (delay_kernels.attitude: the same numbers,
+bit for bit; it runs before every setpoint); :meth:`DelayCompensator._substeps` is the same loop
+in plain floats. The commands are kept in a :class:`CommandHistory` the kernels read.
 """
 
 from __future__ import annotations

@@ -16,7 +16,8 @@ the same prediction for the vertical channel. Over ``[t_e, t_e + L]`` in ``subst
   not bias the height (an absolute ``T K_tilt / m − g`` would, by ``(m/m̂ − 1) g L²/2``);
 - ``ḣ ← ḣ + ḧ h``, ``h ← h + ḣ h`` (the midpoint).
 
-Units: N, m, m/s, m/s², s; height and climb rate up positive.
+Units: N, m, m/s, m/s², s; height and climb rate up positive. The substep loop runs compiled
+when numba is there (delay_kernels.vertical, bit for bit the plain-float loop here).
 """
 
 from __future__ import annotations

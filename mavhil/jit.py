@@ -1,8 +1,9 @@
 """Whether the compiled paths are on: ``MAVHIL_JIT`` (default on; 0, off, false or no: off).
 
-The plant's fused flight loop (sitl/jit.py), the EKFs' covariance kernels
-(companion/estimators/kalman_jit.py) and the delay compensators' loops
-(companion/estimators/delay_kernels.py) are compiled by numba when this is on and numba is
+The plant's fused flight loop (sitl/jit.py), the EKFs' covariance kernels and the attitude
+EKF's blocks (companion/estimators/kalman_jit.py), the delay compensators' loops
+(companion/estimators/delay_kernels.py) and the mixer's desaturation
+(companion/allocation/mixer_kernels.py) are compiled by numba when this is on and numba is
 there; off, each keeps its Python path (the same equations; only slower).
 """
 

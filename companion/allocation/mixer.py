@@ -123,7 +123,10 @@ class Mixer:
         self._rows = tuple(tuple(float(v) for v in row) for row in a)
         self._v_nom = airframe.battery.nominal_v
         self._box_cache: tuple | None = None
-        self._compiled = compiled_mixer()
+        self._compiled = k = compiled_mixer()
+        if k is not None:  # compiled (or loaded) for this rotor count now, not at the first mix
+            k.thrusts(0.0, 0.0, 0.0, 0.0, self._a_t, self._a_x, self._a_y, self._a_z,
+                      *self.bounds())
 
     def bounds(self, v_batt: float | None = None, gains=None) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """Per-rotor thrust limits (N) at battery voltage v_batt with motor gains a_i."""

@@ -524,7 +524,7 @@ class AttitudeEkf:
         :func:`gated_fuse`."""
         k = self._kernels
         if k is not None and [b[0] for b in blocks] in (["dir"], ["yaw"], ["dir", "yaw"]):
-            ok, worst, rejected = self._fuse_compiled(blocks, k["attitude_fuse"])
+            ok, worst, rejected = self._fuse_kernel(blocks, k["attitude_fuse"])
         else:
             ok, worst, rejected = gated_fuse(self._ekf, [self._block(b) for b in blocks], k)
         self._ratio = worst
@@ -533,7 +533,7 @@ class AttitudeEkf:
             self._set_x(self._ekf.x[:, 0])
         return ok
 
-    def _fuse_compiled(self, blocks, attitude_fuse) -> tuple[list[bool], float, int]:
+    def _fuse_kernel(self, blocks, attitude_fuse) -> tuple[list[bool], float, int]:
         """:func:`gated_fuse` of a direction block, a heading block, or the two in that order,
         built and fused by one compiled call; x and P updated unless every block was
         rejected."""

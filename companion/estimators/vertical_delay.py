@@ -78,7 +78,7 @@ class VerticalPredictor:
         n = max(1, int(math.ceil(latency / self.substep)))
         h = latency / n
         a = 1.0 if self.motor_tau <= 0.0 else 1.0 - math.exp(-h / self.motor_tau)
-        w, x, y, _ = est.q_wb
+        _, x, y, _ = est.q_wb
         gain = (1.0 - 2.0 * (x * x + y * y)) / self.mass  # K_tilt / m
         given = thrust_now is not None and math.isfinite(thrust_now)
         k = self._compiled

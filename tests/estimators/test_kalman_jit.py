@@ -110,7 +110,7 @@ def test_the_attitude_blocks_built_compiled_are_numpys_blocks(kinds, far):
                 blocks.append(("yaw", psi, 1e-3, ekf._gate1))
         numpy_blocks = [ekf._block(b) for b in blocks]
         other = copy.deepcopy(ekf)
-        got = ekf._fuse_compiled(blocks, K["attitude_fuse"])
+        got = ekf._fuse_kernel(blocks, K["attitude_fuse"])
         want = ekf_attitude.gated_fuse(other._ekf, numpy_blocks, K)
         assert got == want
         assert np.array_equal(ekf._ekf.x, other._ekf.x) and np.array_equal(ekf._ekf.P, other._ekf.P)
